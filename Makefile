@@ -1,0 +1,61 @@
+# uav-search-bench. `make test` bootstraps .venv from requirements.lock on first use.
+PYTHON ?= python3.11
+VENV   := .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+BUDGET ?= default
+SEEDS  ?= 0,1,2
+JOBS   ?= 2
+ALGOS  ?= random,dqn,double_dqn,dueling_dqn,vdn,qmix,podqn
+UAVS   ?= 3,4,5
+OUT    ?= runs
+
+.PHONY: install test lint format demo bench-env bench-train smoke reproduce report lock clean
+
+install: $(STAMP)
+
+$(STAMP): requirements.lock pyproject.toml
+	@command -v $(PYTHON) >/dev/null || { echo "need $(PYTHON) (set PYTHON=...)"; exit 1; }
+	test -x $(PY) || $(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -r requirements.lock
+	$(PY) -m pip install --quiet --no-deps --no-build-isolation -e .
+	touch $(STAMP)
+
+test: $(STAMP)
+	$(PY) -m pytest -n 2 --dist loadgroup -q
+
+lint: $(STAMP)
+	$(PY) -m ruff check .
+	$(PY) -m ruff format --check .
+
+format: $(STAMP)
+	$(PY) -m ruff format .
+	$(PY) -m ruff check --fix .
+
+demo: $(STAMP)
+	$(PY) -m benchmarks.demo
+
+bench-env: $(STAMP)
+	$(PY) -m benchmarks.env_throughput
+
+bench-train: $(STAMP)
+	$(PY) -m benchmarks.train_throughput
+
+# The paper's grid as one Hydra multirun, then the tables and plots.
+reproduce: $(STAMP)
+	$(PY) -m benchmarks.train -m algo=$(ALGOS) env.n_uavs=$(UAVS) seed=$(SEEDS) \
+	    budget=$(BUDGET) out_dir=$(OUT) hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
+	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)
+
+smoke:
+	$(MAKE) reproduce BUDGET=smoke SEEDS=$(or $(SMOKE_SEEDS),0)
+
+report: $(STAMP)
+	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)
+
+lock:
+	$(PY) -m pip freeze --exclude-editable | sed '1i # Exact versions tested (pip freeze of .venv). Regenerate with: make lock' > requirements.lock
+
+clean:
+	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis

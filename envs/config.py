@@ -1,0 +1,193 @@
+"""Typed, validated configuration of the UAV search environment (SPEC §2).
+
+`EnvConfig` is the single source of truth for every environment parameter: the
+batched TorchRL env, the PettingZoo view and the Hydra `env` group all read it.
+Defaults are the paper's (Table 2) or, where the paper is silent, the spec's.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass, fields
+from importlib import resources
+from pathlib import Path
+
+import torch
+
+SPAWN_MODES = ("corner", "edge", "random")
+OBS_PRESETS = ("paper", "local", "team")
+CORNER_COLUMNS = 12
+CORNER_SPACING = 4.0
+CORNER_MARGIN = 2.0
+DEFAULT_TARGETS_FILE = "paper_targets.csv"
+
+
+class ConfigError(ValueError):
+    """A bad environment configuration; the message names the field and what is allowed."""
+
+
+@dataclass
+class EnvConfig:
+    """Every parameter of the search environment, named as in SPEC §2."""
+
+    n_uavs: int = 3
+    """Number of UAVs (the paper uses 3, 4 and 5)."""
+    width: float = 50.0
+    """Map width; the map spans [0, width] on x."""
+    height: float = 50.0
+    """Map height; the map spans [0, height] on y."""
+    speed: float = 1.0
+    """Constant flight speed v (distance per step)."""
+    t_limit: int = 50
+    """Steps per episode before truncation."""
+    sensor_range: float = 7.5
+    """A target closer than this to a UAV (after the move) is found."""
+    rho0: float = 3.0
+    """Range of the artificial potential field (paper's safe distance)."""
+    mu: float = 0.8
+    """Repulsion factor of the potential field (Eq. 23)."""
+    d_min: float = 0.5
+    """Distances below this count as d_min in the repulsion, so the push stays bounded."""
+    apf: bool = True
+    """Enable the artificial potential field."""
+    collision_distance: float = 1.0
+    """Two UAVs closer than this collide (penalty once per UAV per step)."""
+    spawn: str = "corner"
+    """Initial placement: corner | edge | random."""
+    targets_file: str = ""
+    """CSV with header id,determinate,x,y; empty means the paper's Table 3 (shipped)."""
+    target_jitter: float = 2.0
+    """Indeterminate targets move by U(-jitter, +jitter) per axis at every reset."""
+    target_speed: float = 0.0
+    """Step length of a per-step random walk of every target (0 = static targets)."""
+    obs: str = "paper"
+    """Observation preset: paper (own + teammates) | local (own) | team (paper + found flags)."""
+    agent_id: bool = False
+    """Append a one-hot UAV index to each observation."""
+    a_t: float = 10.0
+    """Weight of the target reward (Table 2)."""
+    a_out: float = 3.0
+    """Weight of the out-of-bounds penalty (Table 2)."""
+    a_move: float = 1.0
+    """Weight of the per-step movement cost (Table 2)."""
+    a_col: float = 5.0
+    """Weight of the collision penalty (Table 2)."""
+    r_t: float = 10.0
+    """Base reward for finding one target (split among the finders)."""
+    r_all: float = 10.0
+    """Base bonus when the last target is found (split evenly among all UAVs)."""
+    r_move: float = 1.0
+    """Base movement cost per UAV per step."""
+    r_out: float = 10.0
+    """Base penalty per UAV per step spent outside the map."""
+    r_col: float = 10.0
+    """Base penalty per colliding UAV per step."""
+
+    def validate(self) -> None:
+        """Raise ConfigError naming the first bad field and the allowed values."""
+        if not isinstance(self.n_uavs, int) or isinstance(self.n_uavs, bool) or self.n_uavs < 1:
+            raise ConfigError(f"n_uavs must be an integer >= 1, got {self.n_uavs!r}")
+        if not isinstance(self.t_limit, int) or self.t_limit < 1:
+            raise ConfigError(f"t_limit must be an integer >= 1, got {self.t_limit!r}")
+        for name in ("width", "height", "speed", "sensor_range", "d_min", "collision_distance"):
+            _require(name, getattr(self, name), strictly_positive=True)
+        for name in ("rho0", "mu", "target_jitter", "target_speed"):
+            _require(name, getattr(self, name), strictly_positive=False)
+        for name in ("a_t", "a_out", "a_move", "a_col", "r_t", "r_all", "r_move", "r_out", "r_col"):
+            value = getattr(self, name)
+            if not isinstance(value, int | float) or not math.isfinite(value):
+                raise ConfigError(f"{name} must be a finite number, got {value!r}")
+        if self.spawn not in SPAWN_MODES:
+            raise ConfigError(f"spawn must be one of {SPAWN_MODES}, got {self.spawn!r}")
+        if self.obs not in OBS_PRESETS:
+            raise ConfigError(f"obs must be one of {OBS_PRESETS}, got {self.obs!r}")
+        if self.spawn == "corner":
+            rows = math.ceil(self.n_uavs / CORNER_COLUMNS)
+            max_x = CORNER_MARGIN + CORNER_SPACING * (min(self.n_uavs, CORNER_COLUMNS) - 1)
+            max_y = CORNER_MARGIN + CORNER_SPACING * (rows - 1)
+            if max_x > self.width or max_y > self.height:
+                capacity = _corner_capacity(self.width, self.height)
+                raise ConfigError(
+                    f"spawn='corner' fits at most {capacity} UAVs on a {self.width} x "
+                    f"{self.height} map, got n_uavs={self.n_uavs}; use spawn='random' or "
+                    "spawn='edge', or a larger map"
+                )
+
+    def load_targets(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """Positions [m, 2] (float32) and determinate flags [m] (bool) from the targets file."""
+        if self.targets_file:
+            path = Path(self.targets_file).expanduser()
+            if not path.is_file():
+                raise ConfigError(f"targets_file {str(path)!r} does not exist")
+            text = path.read_text()
+        else:
+            path = Path(DEFAULT_TARGETS_FILE)
+            text = resources.files("envs.data").joinpath(DEFAULT_TARGETS_FILE).read_text()
+        return parse_targets(text, source=str(path), width=self.width, height=self.height)
+
+    @classmethod
+    def from_kwargs(cls, **kwargs) -> EnvConfig:
+        """Build from keyword arguments, rejecting unknown names with the list of known ones."""
+        known = {f.name for f in fields(cls)}
+        unknown = sorted(set(kwargs) - known)
+        if unknown:
+            raise ConfigError(f"unknown env parameter(s) {unknown}; allowed: {sorted(known)}")
+        config = cls(**kwargs)
+        config.validate()
+        return config
+
+
+def _require(name: str, value, *, strictly_positive: bool) -> None:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = value > 0 if strictly_positive else value >= 0
+    if not ok:
+        bound = "> 0" if strictly_positive else ">= 0"
+        raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
+
+
+def _corner_capacity(width: float, height: float) -> int:
+    columns = min(CORNER_COLUMNS, int((width - CORNER_MARGIN) // CORNER_SPACING) + 1)
+    rows = int((height - CORNER_MARGIN) // CORNER_SPACING) + 1
+    return max(columns, 0) * max(rows, 0)
+
+
+_TRUE = {"true", "1", "yes"}
+_FALSE = {"false", "0", "no"}
+
+
+def parse_targets(
+    text: str, *, source: str, width: float, height: float
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Parse a targets CSV (header id,determinate,x,y); errors name the file and the row."""
+    rows = list(csv.reader(line for line in text.splitlines() if line.strip()))
+    expected = ["id", "determinate", "x", "y"]
+    if not rows or [cell.strip().lower() for cell in rows[0]] != expected:
+        raise ConfigError(f"targets_file {source!r}: the header must be {','.join(expected)}")
+    positions, determinate = [], []
+    for line_no, row in enumerate(rows[1:], start=2):
+        if len(row) != 4:
+            raise ConfigError(f"targets_file {source!r} line {line_no}: expected 4 columns")
+        flag = row[1].strip().lower()
+        if flag not in _TRUE | _FALSE:
+            raise ConfigError(
+                f"targets_file {source!r} line {line_no}: determinate must be true or false, "
+                f"got {row[1]!r}"
+            )
+        try:
+            x, y = float(row[2]), float(row[3])
+        except ValueError:
+            raise ConfigError(
+                f"targets_file {source!r} line {line_no}: x and y must be numbers"
+            ) from None
+        if not (0.0 <= x <= width and 0.0 <= y <= height):
+            raise ConfigError(
+                f"targets_file {source!r} line {line_no}: target ({x}, {y}) is outside the "
+                f"map [0, {width}] x [0, {height}]"
+            )
+        positions.append((x, y))
+        determinate.append(flag in _TRUE)
+    if not positions:
+        raise ConfigError(f"targets_file {source!r}: needs at least one target row")
+    return torch.tensor(positions, dtype=torch.float32), torch.tensor(determinate)

@@ -1,0 +1,266 @@
+"""The search world's rules as batched tensor functions (SPEC §2).
+
+Everything here works on a leading batch dimension `B` and loops over neither envs nor
+UAVs. The TorchRL env (`envs.uav_search`) and the PettingZoo view both call these
+functions, so the two can never drift apart.
+
+Shapes: positions `[B, n, 2]`, yaw `[B, n]`, targets `[B, m, 2]`, found `[B, m]`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import torch
+
+from envs.config import CORNER_COLUMNS, CORNER_MARGIN, CORNER_SPACING, ConfigError, EnvConfig
+
+YAW_STEP = math.pi / 18  # 10 degrees per turn action [§3.1, Eq. 1]
+# Action index -> yaw change: 0 keeps the yaw, 1 turns counter-clockwise, 2 clockwise.
+YAW_DELTAS = (0.0, YAW_STEP, -YAW_STEP)
+RANDOM_SPAWN_TRIES = 1000
+
+
+def wrap_angle(angle: torch.Tensor) -> torch.Tensor:
+    """Wrap to (-pi, pi]; pi stays pi and -pi becomes pi."""
+    return angle - 2 * math.pi * torch.ceil((angle - math.pi) / (2 * math.pi))
+
+
+def pairwise_offsets(positions: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """offsets[b, i, j] = p_i - p_j `[B, n, n, 2]` and their norms `[B, n, n]`."""
+    offsets = positions.unsqueeze(-2) - positions.unsqueeze(-3)
+    return offsets, torch.linalg.vector_norm(offsets, dim=-1)
+
+
+def repulsion(positions: torch.Tensor, config: EnvConfig) -> torch.Tensor:
+    """Artificial potential field push `[B, n, 2]` from the positions at step start (Eq. 23).
+
+    UAV i is pushed away from every other UAV j with d_ij <= rho0 along (p_i - p_j)/d_ij,
+    with magnitude mu * v / max(d_ij, d_min). Two UAVs at exactly the same point get the
+    direction they would have if UAV k sat at angle 2*pi*k/n on a vanishingly small
+    circle, so coincident UAVs separate deterministically and the result is never NaN.
+    """
+    n = positions.shape[-2]
+    offsets, distances = pairwise_offsets(positions)
+    index = torch.arange(n, device=positions.device)
+    angles = 2 * math.pi * index.to(positions.dtype) / n
+    circle = torch.stack((torch.cos(angles), torch.sin(angles)), dim=-1)
+    fallback = circle.unsqueeze(-2) - circle.unsqueeze(-3)  # [n, n, 2], nonzero off-diagonal
+    fallback = fallback / torch.linalg.vector_norm(fallback, dim=-1, keepdim=True).clamp_min(1e-12)
+    coincident = (distances == 0).unsqueeze(-1)
+    directions = torch.where(
+        coincident, fallback.expand_as(offsets), offsets / distances.clamp_min(1e-12).unsqueeze(-1)
+    )
+    not_self = ~torch.eye(n, dtype=torch.bool, device=positions.device)
+    active = (distances <= config.rho0) & not_self
+    magnitude = config.mu * config.speed / distances.clamp_min(config.d_min)
+    weights = torch.where(active, magnitude, torch.zeros_like(magnitude)).unsqueeze(-1)
+    return (weights * directions).sum(dim=-2)
+
+
+def move(
+    positions: torch.Tensor, yaw: torch.Tensor, action: torch.Tensor, config: EnvConfig
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """One synchronous step: turn, then fly v along the new yaw plus the repulsion."""
+    deltas = torch.tensor(YAW_DELTAS, dtype=yaw.dtype, device=yaw.device)
+    new_yaw = wrap_angle(yaw + deltas[action.long()])
+    velocity = config.speed * torch.stack((torch.cos(new_yaw), torch.sin(new_yaw)), dim=-1)
+    if config.apf and positions.shape[-2] > 1:
+        velocity = velocity + repulsion(positions, config)
+    return positions + velocity, new_yaw
+
+
+class StepOutcome(NamedTuple):
+    """What one step produced, besides the new positions."""
+
+    found: torch.Tensor  # [B, m] bool, after this step
+    agent_reward: torch.Tensor  # [B, n]
+    outside: torch.Tensor  # [B, n] bool
+    colliding: torch.Tensor  # [B, n] bool
+    newly_found: torch.Tensor  # [B, m] bool
+    in_range: torch.Tensor  # [B, n, m] bool: target within sensor range of UAV
+
+
+def score_step(
+    positions: torch.Tensor, targets: torch.Tensor, found: torch.Tensor, config: EnvConfig
+) -> StepOutcome:
+    """Detection, per-UAV credit and the four-part reward after a move (SPEC §2.4)."""
+    n = positions.shape[-2]
+    in_range = _distances_to_targets(positions, targets) < config.sensor_range
+    newly_found = in_range.any(dim=-2) & ~found
+    found_after = found | newly_found
+    finders = in_range & newly_found.unsqueeze(-2)  # [B, n, m]
+    finder_count = finders.sum(dim=-2, keepdim=True).clamp_min(1)
+    credit = (finders / finder_count).sum(dim=-1)  # each new target pays 1 in total
+    all_found_now = (newly_found.any(dim=-1) & found_after.all(dim=-1)).to(positions.dtype)
+    x, y = positions[..., 0], positions[..., 1]
+    outside = (x < 0) | (x > config.width) | (y < 0) | (y > config.height)
+    if n > 1:
+        _, distances = pairwise_offsets(positions)
+        not_self = ~torch.eye(n, dtype=torch.bool, device=positions.device)
+        colliding = ((distances < config.collision_distance) & not_self).any(dim=-1)
+    else:
+        colliding = torch.zeros_like(outside)
+    reward = (
+        config.a_t * (config.r_t * credit + config.r_all * all_found_now.unsqueeze(-1) / n)
+        - config.a_move * config.r_move
+        - config.a_out * config.r_out * outside.to(positions.dtype)
+        - config.a_col * config.r_col * colliding.to(positions.dtype)
+    )
+    return StepOutcome(found_after, reward, outside, colliding, newly_found, in_range)
+
+
+def _distances_to_targets(positions: torch.Tensor, targets: torch.Tensor) -> torch.Tensor:
+    # Explicit differences rather than cdist: cdist's matmul path is not exact, which
+    # would make detection at sensor_range - eps depend on the batch size.
+    return torch.linalg.vector_norm(positions.unsqueeze(-2) - targets.unsqueeze(-3), dim=-1)
+
+
+def targets_in_range(positions: torch.Tensor, targets: torch.Tensor, config: EnvConfig):
+    """Count of targets (found or not) within sensor range of each UAV `[B, n]`."""
+    in_range = _distances_to_targets(positions, targets) < config.sensor_range
+    return in_range.sum(dim=-1)
+
+
+def spawn(
+    config: EnvConfig, batch: int, generator: torch.Generator | None, device: torch.device
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Initial positions `[batch, n, 2]` and yaw `[batch, n]` for the configured spawn mode."""
+    n = config.n_uavs
+    index = torch.arange(n, device=device, dtype=torch.float32)
+    if config.spawn == "corner":
+        xy = torch.stack(
+            (
+                CORNER_MARGIN + CORNER_SPACING * (index % CORNER_COLUMNS),
+                CORNER_MARGIN
+                + CORNER_SPACING * torch.div(index, CORNER_COLUMNS, rounding_mode="floor"),
+            ),
+            dim=-1,
+        )
+        yaw = torch.full((n,), math.pi / 4, device=device)
+        return xy.expand(batch, n, 2).clone(), yaw.expand(batch, n).clone()
+    if config.spawn == "edge":
+        xs = config.width * (index + 1) / (n + 1)
+        xy = torch.stack((xs, torch.full_like(xs, CORNER_MARGIN)), dim=-1)
+        yaw = torch.full((n,), math.pi / 2, device=device)
+        return xy.expand(batch, n, 2).clone(), yaw.expand(batch, n).clone()
+    return _random_spawn(config, batch, generator, device)
+
+
+def _random_spawn(config, batch, generator, device):
+    """Uniform positions with all pairwise distances > rho0, by vectorised rejection.
+
+    Each try redraws only the UAVs that are too close to a lower-indexed UAV, so a
+    crowded map converges far faster than redrawing whole rows.
+    """
+    n = config.n_uavs
+    scale = torch.tensor([config.width, config.height], device=device)
+    positions = torch.rand((batch, n, 2), generator=generator, device=device) * scale
+    lower = torch.ones(n, n, dtype=torch.bool, device=device).tril(-1)  # j < i
+    for _ in range(RANDOM_SPAWN_TRIES):
+        _, distances = pairwise_offsets(positions)
+        bad = ((distances <= config.rho0) & lower).any(dim=-1)  # [B, n]
+        if not bad.any():
+            break
+        redraw = torch.rand((batch, n, 2), generator=generator, device=device) * scale
+        positions = torch.where(bad.unsqueeze(-1), redraw, positions)
+    else:
+        raise ConfigError(
+            f"spawn='random' could not place n_uavs={n} UAVs at pairwise distance > "
+            f"rho0={config.rho0} on a {config.width} x {config.height} map in "
+            f"{RANDOM_SPAWN_TRIES} tries; use fewer UAVs, a smaller rho0 or a larger map"
+        )
+    yaw = wrap_angle((torch.rand((batch, n), generator=generator, device=device) * 2 - 1) * math.pi)
+    return positions, yaw
+
+
+def place_targets(
+    listed: torch.Tensor,
+    determinate: torch.Tensor,
+    config: EnvConfig,
+    batch: int,
+    generator: torch.Generator | None,
+) -> torch.Tensor:
+    """Targets `[batch, m, 2]`: determinate ones as listed, the rest jittered and clipped."""
+    noise = torch.rand((batch, *listed.shape), generator=generator, device=listed.device)
+    noise = (noise * 2 - 1) * config.target_jitter
+    noise = noise * (~determinate).unsqueeze(-1).to(noise.dtype)
+    return clip_to_map(listed + noise, config)
+
+
+def random_walk(
+    targets: torch.Tensor, config: EnvConfig, generator: torch.Generator | None
+) -> torch.Tensor:
+    """Every target steps `target_speed` in a uniform random direction, clipped to the map."""
+    angle = torch.rand(targets.shape[:-1], generator=generator, device=targets.device)
+    angle = angle * 2 * math.pi
+    step = config.target_speed * torch.stack((torch.cos(angle), torch.sin(angle)), dim=-1)
+    return clip_to_map(targets + step, config)
+
+
+def clip_to_map(points: torch.Tensor, config: EnvConfig) -> torch.Tensor:
+    upper = torch.tensor([config.width, config.height], device=points.device, dtype=points.dtype)
+    return torch.minimum(points.clamp_min(0.0), upper)
+
+
+def readings(
+    positions: torch.Tensor, yaw: torch.Tensor, targets: torch.Tensor, config: EnvConfig
+) -> torch.Tensor:
+    """Each UAV's sensor reading [x/w, y/h, cos psi, sin psi, c/m] `[B, n, 5]`."""
+    count = targets_in_range(positions, targets, config).to(positions.dtype)
+    return torch.stack(
+        (
+            positions[..., 0] / config.width,
+            positions[..., 1] / config.height,
+            torch.cos(yaw),
+            torch.sin(yaw),
+            count / targets.shape[-2],
+        ),
+        dim=-1,
+    )
+
+
+def teammate_order(n: int, device: torch.device) -> torch.Tensor:
+    """Row i lists UAV i first, then its teammates in index order `[n, n]`."""
+    index = torch.arange(n, device=device)
+    others = index.expand(n, n)[~torch.eye(n, dtype=torch.bool, device=device)].view(n, n - 1)
+    return torch.cat((index.unsqueeze(-1), others), dim=-1)
+
+
+def observation_dim(config: EnvConfig, n_targets: int) -> int:
+    base = {"paper": 5 * config.n_uavs, "local": 5, "team": 5 * config.n_uavs + n_targets}
+    return base[config.obs] + (config.n_uavs if config.agent_id else 0)
+
+
+def observe(
+    positions: torch.Tensor,
+    yaw: torch.Tensor,
+    targets: torch.Tensor,
+    found: torch.Tensor,
+    config: EnvConfig,
+    order: torch.Tensor,
+) -> tuple[torch.Tensor, torch.Tensor]:
+    """Per-UAV observations `[B, n, obs_dim]` and the global state `[B, 4n + 3m]` (Eq. 4)."""
+    batch, n = yaw.shape
+    own = readings(positions, yaw, targets, config)
+    if config.obs == "local":
+        obs = own
+    else:
+        obs = own[:, order].reshape(batch, n, 5 * n)
+        if config.obs == "team":
+            flags = found.to(obs.dtype).unsqueeze(-2).expand(batch, n, found.shape[-1])
+            obs = torch.cat((obs, flags), dim=-1)
+    if config.agent_id:
+        eye = torch.eye(n, device=obs.device, dtype=obs.dtype).expand(batch, n, n)
+        obs = torch.cat((obs, eye), dim=-1)
+    uav_state = own[..., :4].reshape(batch, 4 * n)
+    target_state = torch.cat(
+        (
+            targets[..., 0:1] / config.width,
+            targets[..., 1:2] / config.height,
+            found.to(positions.dtype).unsqueeze(-1),
+        ),
+        dim=-1,
+    ).reshape(batch, -1)
+    return obs, torch.cat((uav_state, target_state), dim=-1)

@@ -1,0 +1,224 @@
+"""`UAVSearchEnv`: the natively batched TorchRL environment (SPEC §2).
+
+One TensorDict of batch size `[num_envs]` steps that many independent episodes at once,
+on any device. The rules live in `envs.dynamics`; this class owns the world state,
+the specs, seeding and partial resets.
+
+Keys (B = num_envs, n = n_uavs, m = targets):
+- ("agents", "observation") [B, n, obs_dim], ("agents", "action") [B, n] in {0, 1, 2}
+- ("agents", "reward") [B, n, 1] per-UAV reward; "reward" [B, 1] team reward (sum)
+- "state" [B, 4n + 3m] global state (Eq. 4), for mixers only
+- "done" / "terminated" / "truncated" [B, 1]
+- ("stats", ...) [B, 1] running episode statistics: targets_found, out_of_bounds_steps,
+  collisions, episode_length, episode_reward. At a done step they are the episode's.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase
+from torchrl.data import Categorical, Composite, Unbounded
+from torchrl.envs import EnvBase
+
+from envs import dynamics
+from envs.config import EnvConfig
+
+STAT_KEYS = ("targets_found", "out_of_bounds_steps", "collisions", "episode_length")
+WORLD_KEYS = ("positions", "yaw", "targets", "found", "t", *STAT_KEYS[1:], "episode_reward")
+
+
+class UAVSearchEnv(EnvBase):
+    """Cooperative multi-UAV target search, `num_envs` episodes stepped as one batch.
+
+    Args:
+        num_envs: number of independent episodes in the batch (B).
+        device: torch device for all state and outputs.
+        seed: seed of the env's own generator (spawn, jitter, target walk).
+        config: an `EnvConfig`; alternatively pass its fields as keyword arguments,
+            e.g. `UAVSearchEnv(num_envs=64, n_uavs=5, obs="team")`.
+    """
+
+    def __init__(
+        self,
+        num_envs: int = 1,
+        device: str | torch.device = "cpu",
+        seed: int | None = None,
+        config: EnvConfig | None = None,
+        **kwargs,
+    ):
+        if config is None:
+            config = EnvConfig.from_kwargs(**kwargs)
+        elif kwargs:
+            raise TypeError(f"pass either config or keyword arguments, not both: {sorted(kwargs)}")
+        else:
+            config.validate()
+        if not isinstance(num_envs, int) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
+        self.config = config
+        listed, determinate = config.load_targets()
+        self.listed_targets = listed.to(self.device)
+        self.determinate = determinate.to(self.device)
+        self.n_uavs, self.n_targets = config.n_uavs, listed.shape[0]
+        self.obs_dim = dynamics.observation_dim(config, self.n_targets)
+        self._order = dynamics.teammate_order(self.n_uavs, self.device)
+        self._make_specs()
+        if seed is None:  # derive from torch's global RNG so torch.manual_seed governs it
+            seed = int(torch.empty((), dtype=torch.int64).random_().item())
+        self._generator = torch.Generator(device=self.device)
+        self.set_seed(seed)
+        self.world = self._fresh_world()  # fails here, at construction, if spawn cannot fit
+
+    # -- specs -------------------------------------------------------------------------
+    def _make_specs(self) -> None:
+        B, n, m = self.batch_size[0], self.n_uavs, self.n_targets
+        dev = self.device
+        count = {"dtype": torch.int64, "device": dev}
+        self.observation_spec = Composite(
+            agents=Composite(
+                observation=Unbounded((B, n, self.obs_dim), device=dev), shape=(B, n), device=dev
+            ),
+            state=Unbounded((B, 4 * n + 3 * m), device=dev),
+            stats=Composite(
+                **{key: Unbounded((B, 1), **count) for key in STAT_KEYS},
+                episode_reward=Unbounded((B, 1), device=dev),
+                shape=(B,),
+                device=dev,
+            ),
+            shape=(B,),
+            device=dev,
+        )
+        self.action_spec = Composite(
+            agents=Composite(
+                action=Categorical(len(dynamics.YAW_DELTAS), shape=(B, n), device=dev),
+                shape=(B, n),
+                device=dev,
+            ),
+            shape=(B,),
+            device=dev,
+        )
+        self.reward_spec = Composite(
+            agents=Composite(reward=Unbounded((B, n, 1), device=dev), shape=(B, n), device=dev),
+            reward=Unbounded((B, 1), device=dev),
+            shape=(B,),
+            device=dev,
+        )
+        flag = {"n": 2, "shape": (B, 1), "dtype": torch.bool, "device": dev}
+        self.done_spec = Composite(
+            done=Categorical(**flag),
+            terminated=Categorical(**flag),
+            truncated=Categorical(**flag),
+            shape=(B,),
+            device=dev,
+        )
+
+    # -- seeding -----------------------------------------------------------------------
+    def _set_seed(self, seed: int | None) -> None:
+        self._generator.manual_seed(int(seed) if seed is not None else 0)
+
+    # -- world state -------------------------------------------------------------------
+    def _fresh_world(self, batch: int | None = None) -> dict[str, torch.Tensor]:
+        batch = self.batch_size[0] if batch is None else batch
+        positions, yaw = dynamics.spawn(self.config, batch, self._generator, self.device)
+        targets = dynamics.place_targets(
+            self.listed_targets, self.determinate, self.config, batch, self._generator
+        )
+        zeros = torch.zeros(batch, dtype=torch.int64, device=self.device)
+        return {
+            "positions": positions,
+            "yaw": yaw,
+            "targets": targets,
+            "found": torch.zeros(batch, self.n_targets, dtype=torch.bool, device=self.device),
+            "t": zeros,
+            "out_of_bounds_steps": zeros.clone(),
+            "collisions": zeros.clone(),
+            "episode_reward": torch.zeros(batch, device=self.device),
+        }
+
+    def set_state(self, **tensors: torch.Tensor) -> TensorDictBase:
+        """Overwrite parts of the world (e.g. positions=[B, n, 2]) and return the observation.
+
+        For tests and scripted scenarios; keys are those of `WORLD_KEYS`.
+        """
+        for key, value in tensors.items():
+            if key not in self.world:
+                raise KeyError(f"unknown world key {key!r}; allowed: {list(self.world)}")
+            current = self.world[key]
+            value = torch.as_tensor(value, device=self.device).to(current.dtype)
+            self.world[key] = value.expand_as(current).clone()
+        return self._observation(
+            done=torch.zeros(self.batch_size[0], dtype=torch.bool, device=self.device)
+        )
+
+    # -- EnvBase hooks -----------------------------------------------------------------
+    def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
+        mask = None if tensordict is None else tensordict.get("_reset", None)
+        if mask is None or bool(mask.all()):
+            self.world = self._fresh_world()
+        else:
+            rows = mask.reshape(-1).nonzero().squeeze(-1)
+            # Draw fresh state only for the rows being reset: cheap, and independent of B.
+            fresh = self._fresh_world(batch=rows.numel())
+            for key, value in fresh.items():
+                self.world[key] = self.world[key].index_copy(0, rows, value)
+        not_done = torch.zeros(self.batch_size[0], dtype=torch.bool, device=self.device)
+        return self._observation(done=not_done)
+
+    def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
+        cfg, world = self.config, self.world
+        action = tensordict.get(("agents", "action"))
+        positions, yaw = dynamics.move(world["positions"], world["yaw"], action, cfg)
+        targets = world["targets"]
+        if cfg.target_speed > 0:
+            targets = dynamics.random_walk(targets, cfg, self._generator)
+        outcome = dynamics.score_step(positions, targets, world["found"], cfg)
+        team_reward = outcome.agent_reward.sum(dim=-1)
+        world.update(
+            positions=positions,
+            yaw=yaw,
+            targets=targets,
+            found=outcome.found,
+            t=world["t"] + 1,
+            out_of_bounds_steps=world["out_of_bounds_steps"] + outcome.outside.sum(-1),
+            collisions=world["collisions"] + outcome.colliding.sum(-1),
+            episode_reward=world["episode_reward"] + team_reward,
+        )
+        terminated = outcome.found.all(dim=-1)
+        truncated = (world["t"] >= cfg.t_limit) & ~terminated
+        out = self._observation(done=terminated | truncated, terminated=terminated)
+        out.set(("agents", "reward"), outcome.agent_reward.unsqueeze(-1))
+        out.set("reward", team_reward.unsqueeze(-1))
+        return out
+
+    def _observation(
+        self, done: torch.Tensor, terminated: torch.Tensor | None = None
+    ) -> TensorDictBase:
+        world, B, n = self.world, self.batch_size[0], self.n_uavs
+        obs, state = dynamics.observe(
+            world["positions"],
+            world["yaw"],
+            world["targets"],
+            world["found"],
+            self.config,
+            self._order,
+        )
+        terminated = done if terminated is None else terminated
+        stats = {
+            "targets_found": world["found"].sum(-1, keepdim=True),
+            "out_of_bounds_steps": world["out_of_bounds_steps"].unsqueeze(-1),
+            "collisions": world["collisions"].unsqueeze(-1),
+            "episode_length": world["t"].unsqueeze(-1),
+            "episode_reward": world["episode_reward"].unsqueeze(-1),
+        }
+        return TensorDict(
+            {
+                "agents": TensorDict({"observation": obs}, batch_size=(B, n)),
+                "state": state,
+                "stats": TensorDict(stats, batch_size=(B,)),
+                "done": done.unsqueeze(-1),
+                "terminated": terminated.unsqueeze(-1),
+                "truncated": (done & ~terminated).unsqueeze(-1),
+            },
+            batch_size=(B,),
+            device=self.device,
+        )
