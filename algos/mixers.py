@@ -1,0 +1,85 @@
+"""VDN and QMIX: recurrent agents trained on the team reward through a mixer.
+
+The agent is PyMARL's RNN agent (Linear -> ReLU -> GRU -> Linear), shared by all UAVs.
+The mixer turns the chosen per-UAV values into one team value: a sum (VDN) or a
+monotonic hypernetwork of the global "state" (QMIX, TorchRL's `QMixer`).
+"""
+
+from __future__ import annotations
+
+from tensordict.nn import TensorDictModule
+from torch import nn
+from torchrl.modules import QMixer, VDNMixer
+from torchrl.objectives import LossModule
+from torchrl.objectives.multiagent import QMixerLoss
+
+from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY, Algorithm
+from algos.networks import ACTION_VALUE_KEY, recurrent_qnet
+
+TEAM_VALUE_KEY = "chosen_action_value"
+
+
+class _MixedRecurrent(Algorithm):
+    recurrent = True
+    team_reward = True
+
+    def make_network(self):
+        hidden = self.config.rnn_hidden
+        pre = nn.Sequential(nn.Linear(self.obs_dim, hidden), nn.ReLU())
+        return recurrent_qnet(pre, hidden, hidden, nn.Linear(hidden, self.n_actions))
+
+    def make_mixer(self) -> nn.Module:
+        raise NotImplementedError
+
+    def mixer_in_keys(self) -> list:
+        return [CHOSEN_VALUE_KEY]
+
+    def make_loss(self, actor) -> LossModule:
+        mixer = TensorDictModule(
+            self.make_mixer(), in_keys=self.mixer_in_keys(), out_keys=[TEAM_VALUE_KEY]
+        )
+        loss = QMixerLoss(
+            actor,
+            mixer,
+            delay_value=True,
+            loss_function=self.config.loss_function,
+            action_space="categorical",
+        )
+        loss.set_keys(
+            action=ACTION_KEY,
+            action_value=ACTION_VALUE_KEY,
+            local_value=CHOSEN_VALUE_KEY,
+            global_value=TEAM_VALUE_KEY,
+            reward="reward",
+            done="done",
+            terminated="terminated",
+        )
+        loss.make_value_estimator(gamma=self.config.gamma)
+        return loss
+
+
+class VDN(_MixedRecurrent):
+    """Q_team = sum_i Q_i."""
+
+    name = "vdn"
+
+    def make_mixer(self):
+        return VDNMixer(n_agents=self.n_agents, device="cpu")
+
+
+class QMIX(_MixedRecurrent):
+    """Q_team = monotonic mix of the Q_i, weights from hypernetworks of "state"."""
+
+    name = "qmix"
+    uses_state = True
+
+    def make_mixer(self):
+        return QMixer(
+            state_shape=(self.state_dim,),
+            mixing_embed_dim=self.config.mixing_embed,
+            n_agents=self.n_agents,
+            device="cpu",
+        )
+
+    def mixer_in_keys(self):
+        return [CHOSEN_VALUE_KEY, "state"]

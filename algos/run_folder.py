@@ -1,0 +1,106 @@
+"""One run's output folder: atomic writes, checkpoints, the finished marker.
+
+Layout (read by `benchmarks.report`):
+    config.yaml    resolved configuration
+    eval.csv       frames,episodes,updates,wall_time_s,targets_found,episode_reward,
+                   success_rate,episode_length   (one row per evaluation, from frame 0)
+    train.csv      frames,updates,loss,epsilon,frames_per_s,updates_per_s
+    summary.json   status "finished", final and best metrics, frames, wall time, versions
+    checkpoint.pt  everything needed to resume bit-exactly at a batch boundary
+
+Every file is written to a temporary sibling and renamed, so a crash never leaves a
+half-written file and never loses what was already finished.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import torch
+
+EVAL_COLUMNS = (
+    "frames", "episodes", "updates", "wall_time_s",
+    "targets_found", "episode_reward", "success_rate", "episode_length",
+)  # fmt: skip
+TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
+METRICS = ("targets_found", "episode_reward", "success_rate", "episode_length")
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def versions() -> dict[str, str]:
+    found = {"python": platform.python_version()}
+    for package, key in (
+        ("torch", "torch"), ("torchrl", "torchrl"), ("tensordict", "tensordict"),
+        ("uav-search-bench", "uav_search_bench"),
+    ):  # fmt: skip
+        try:
+            found[key] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            found[key] = "unknown"
+    return found
+
+
+class RunFolder:
+    """Paths and atomic I/O of one run."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.config = self.path / "config.yaml"
+        self.eval_csv = self.path / "eval.csv"
+        self.train_csv = self.path / "train.csv"
+        self.summary = self.path / "summary.json"
+        self.checkpoint = self.path / "checkpoint.pt"
+
+    def finished_summary(self) -> dict[str, Any] | None:
+        """The summary of a finished run, or None if the run has not finished."""
+        if not self.summary.is_file():
+            return None
+        summary = json.loads(self.summary.read_text())
+        return summary if summary.get("status") == "finished" else None
+
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        atomic_write_text(self.summary, json.dumps(summary, indent=2, sort_keys=True) + "\n")
+
+    def save_checkpoint(self, state: dict[str, Any]) -> None:
+        buffer = io.BytesIO()
+        torch.save(state, buffer)
+        atomic_write_bytes(self.checkpoint, buffer.getvalue())
+
+    def load_checkpoint(self) -> dict[str, Any] | None:
+        if not self.checkpoint.is_file():
+            return None
+        return torch.load(self.checkpoint, map_location="cpu", weights_only=False)

@@ -1,0 +1,4 @@
+# Double DQN target (online argmax, target value).
+defaults:
+  - algo_schema
+name: double_dqn

@@ -1,0 +1,4 @@
+# Uniform random actions (no learning).
+defaults:
+  - algo_schema
+name: random

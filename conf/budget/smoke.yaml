@@ -1,0 +1,11 @@
+# Every cell in seconds: for CI and for checking that a sweep runs end to end.
+defaults:
+  - budget_schema
+name: smoke
+total_frames: 1600
+num_envs: 8
+eval_every: 800
+eval_episodes: 20
+eps_anneal_frames: 1600
+learning_starts: 400
+updates_per_episode: 0.25
