@@ -19,7 +19,13 @@ from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
-from torchrl.data import LazyTensorStorage, RandomSampler, ReplayBuffer, SliceSampler
+from torchrl.data import (
+    LazyTensorStorage,
+    RandomSampler,
+    ReplayBuffer,
+    SliceSampler,
+    TensorDictReplayBuffer,
+)
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 from tqdm.auto import tqdm
 
@@ -127,7 +133,9 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
         )
     else:
         sampler = RandomSampler()
-    buffer = ReplayBuffer(
+    # TensorDictReplayBuffer, not ReplayBuffer: only it writes the sampler's info (the
+    # padding mask of short episodes) into the sampled batch.
+    buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(capacity, device=device),
         sampler=sampler,
         batch_size=cfg.algo.batch_episodes * t_limit,
@@ -184,6 +192,7 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
         total_frames=max(remaining, 1) * frames_per_batch,
         reset_at_each_iter=True,
         device=device,
+        auto_register_policy_transforms=False,  # with_transforms() already added them
     )
     # Restore the generators after building everything: construction may draw from them.
     if checkpoint is not None:

@@ -25,15 +25,15 @@ class BudgetConfig:
 
     name: str = "default"
     """Preset name; also the sweep folder name."""
-    total_frames: int = 150_000
+    total_frames: int = 80_000
     """Environment frames (one step of one env) collected in the whole run."""
     num_envs: int = 16
     """Episodes collected in parallel per batch; a batch is num_envs * t_limit frames."""
-    eval_every: int = 10_000
+    eval_every: int = 4_000
     """Frames between greedy evaluations (the first is at frame 0)."""
     eval_episodes: int = 20
     """Greedy episodes per evaluation (paper §5: 20)."""
-    eps_anneal_frames: int = 75_000
+    eps_anneal_frames: int = 40_000
     """Frames over which epsilon goes linearly from eps_init to eps_min."""
     learning_starts: int = 1_600
     """Frames collected before the first gradient update."""

@@ -1,0 +1,28 @@
+"""Shared fixtures: typed configs composed exactly as the CLI composes them."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from conf.schema import register_configs
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+register_configs()
+# Two xdist workers share two cores: more threads per worker only oversubscribes.
+torch.set_num_threads(1)
+
+
+def compose_config(*overrides: str, typed: bool = True):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=["progress=false", *overrides])
+    return OmegaConf.to_object(cfg) if typed else cfg
+
+
+@pytest.fixture
+def make_config():
+    return compose_config

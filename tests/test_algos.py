@@ -1,0 +1,172 @@
+"""The seven algorithms: construction, networks against Table 1, recurrent consistency."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from tensordict.nn import TensorDictSequential
+from torch import nn
+from torchrl.data import LazyTensorStorage, SliceSampler, TensorDictReplayBuffer
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import HardUpdate, SoftUpdate
+from torchrl.objectives.multiagent import QMixerLoss
+
+from algos import ALGORITHMS, AlgoConfig, get_algorithm
+from algos.networks import Conv1dFeatures, DuelingHead
+from algos.trainer import first_episodes, with_transforms
+from envs import UAVSearchEnv
+
+ACTION_VALUE = ("agents", "action_value")
+
+
+def build(name: str, n_uavs: int = 3, num_envs: int = 4, **env_kwargs):
+    env = UAVSearchEnv(num_envs=num_envs, n_uavs=n_uavs, seed=0, **env_kwargs)
+    cfg = AlgoConfig(name=name, target_update="soft" if name == "podqn" else "hard")
+    algo = get_algorithm(name)(cfg, env)
+    return algo, with_transforms(env, algo)
+
+
+def test_registry_is_the_papers_seven_in_table_order():
+    assert list(ALGORITHMS) == [
+        "random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn",
+    ]  # fmt: skip
+    with pytest.raises(ValueError, match=r"algo\.name must be one of .*podqn"):
+        get_algorithm("ppo")
+
+
+@pytest.mark.parametrize("name", list(ALGORITHMS))
+@pytest.mark.parametrize("n_uavs", [1, 3, 5])
+def test_actor_acts_for_every_uav(name, n_uavs):
+    algo, env = build(name, n_uavs=n_uavs)
+    actor = algo.make_actor()
+    td = actor(env.reset())
+    action = td.get(("agents", "action"))
+    assert action.shape == (4, n_uavs)
+    assert action.min() >= 0 and action.max() <= 2
+    if algo.learns:
+        assert td.get(ACTION_VALUE).shape == (4, n_uavs, 3)
+
+
+def test_conv1d_widths_follow_table_1():
+    # obs=paper, n=3: 15 inputs -> conv1 (k4, s2) -> 6 -> conv2 (k3, s1, p1) -> 6.
+    assert Conv1dFeatures(15).out_features == 6
+    assert Conv1dFeatures(15)(torch.zeros(7, 3, 15)).shape == (7, 3, 6)
+    assert Conv1dFeatures(25).out_features == 11  # n = 5
+    assert Conv1dFeatures(5).out_features == 1  # obs=local leaves a single feature
+
+
+def test_podqn_network_is_table_1():
+    algo, _ = build("podqn")
+    net = algo.make_network()
+    linears = [m for m in net.modules() if isinstance(m, nn.Linear)]
+    convs = [m for m in net.modules() if isinstance(m, nn.Conv1d)]
+    grus = [m for m in net.modules() if isinstance(m, nn.GRU)]
+    assert [(c.in_channels, c.out_channels, c.kernel_size, c.stride, c.padding) for c in convs] == [
+        (1, 4, (4,), (2,), (0,)),
+        (4, 1, (3,), (1,), (1,)),
+    ]
+    assert [(lin.in_features, lin.out_features) for lin in linears] == [
+        (6, 16), (16, 64), (64, 64), (64, 1), (64, 3),
+    ]  # fmt: skip
+    assert len(grus) == 1 and grus[0].hidden_size == 64 and grus[0].input_size == 64
+
+
+def test_dueling_head_is_mean_subtracted():
+    head = DuelingHead(8, 3)
+    features = torch.randn(10, 8)
+    q = head(features)
+    advantage = head.advantage(features)
+    value = head.value(features)
+    torch.testing.assert_close(q.mean(-1, keepdim=True), value)
+    torch.testing.assert_close(q - q.mean(-1, keepdim=True), advantage - advantage.mean(-1, True))
+
+
+def test_losses_and_target_updates_match_the_spec_table():
+    for name, double, updater in [
+        ("dqn", False, HardUpdate), ("double_dqn", True, HardUpdate),
+        ("dueling_dqn", False, HardUpdate), ("podqn", True, SoftUpdate),
+    ]:  # fmt: skip
+        algo, _ = build(name)
+        loss = algo.make_loss(algo.make_actor())
+        assert loss.double_dqn is double, name
+        assert isinstance(algo.make_target_updater(loss), updater), name
+    for name in ("vdn", "qmix"):
+        algo, _ = build(name)
+        assert algo.team_reward and algo.recurrent
+        assert isinstance(algo.make_loss(algo.make_actor()), QMixerLoss)
+
+
+def test_soft_update_moves_target_by_tau():
+    algo, _ = build("podqn")
+    loss = algo.make_loss(algo.make_actor())
+    updater = algo.make_target_updater(loss)
+    online = loss.value_network_params.flatten_keys()
+    target = loss.target_value_network_params.flatten_keys()
+    key = next(iter(online.keys()))
+    with torch.no_grad():
+        online[key].add_(1.0)
+    before = target[key].clone()
+    updater.step()
+    torch.testing.assert_close(target[key], before + 0.05 * (online[key] - before))
+
+
+@pytest.mark.parametrize("name", ["podqn", "vdn", "qmix"])
+def test_recurrent_q_values_recomputed_over_stored_slices_equal_collection(name, tmp_path):
+    """Q-values from the replay buffer's slices (recurrent mode) == those acted on.
+
+    One target near the middle and half-random actions give episodes of many lengths,
+    so slices are padded and the padding mask must come back with the sample.
+    """
+    targets = tmp_path / "one_target.csv"
+    targets.write_text("id,determinate,x,y\n1,true,20,22\n")
+    torch.manual_seed(0)
+    algo, env = build(name, num_envs=16, targets_file=str(targets))
+    actor = algo.make_actor()
+    exploration = algo.make_exploration()
+    exploration.eps.fill_(0.5)
+    with torch.no_grad():
+        rollout = env.rollout(60, policy=TensorDictSequential(actor, exploration),
+                              break_when_any_done=False)  # fmt: skip
+    rollout.set(("collector", "traj_ids"), _traj_ids(rollout))
+    episodes = first_episodes(rollout)
+    assert len(set(episodes.get(("next", "stats", "episode_length"))[
+        episodes.get(("next", "done"))].tolist())) > 2  # fmt: skip
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(10_000),
+        sampler=SliceSampler(
+            slice_len=50,
+            traj_key=("collector", "traj_ids"),
+            strict_length=False,
+            output_layout="batch_time",
+        ),
+        batch_size=16 * 50,
+    )
+    buffer.extend(episodes)
+    sample = buffer.sample()
+    stored = sample.get(ACTION_VALUE).clone()
+    mask = sample.get(("collector", "mask"))
+    assert not mask.all(), "the sample should contain padded (short) episodes"
+    recomputed = sample.exclude(ACTION_VALUE, ("agents", "memory"))
+    with torch.no_grad(), set_recurrent_mode(True):
+        actor(recomputed)
+    torch.testing.assert_close(recomputed.get(ACTION_VALUE)[mask], stored[mask])
+
+
+def test_recurrent_mode_resets_hidden_state_at_episode_starts():
+    torch.manual_seed(0)
+    algo, env = build("podqn", num_envs=2)
+    actor = algo.make_actor()
+    with torch.no_grad():
+        rollout = env.rollout(120, policy=actor, break_when_any_done=False)  # > 2 episodes
+    assert rollout.get("is_init").sum() >= 4
+    with torch.no_grad(), set_recurrent_mode(True):
+        recomputed = actor(rollout.exclude(ACTION_VALUE).clone())
+    torch.testing.assert_close(recomputed.get(ACTION_VALUE), rollout.get(ACTION_VALUE))
+
+
+def _traj_ids(rollout):
+    """Collector-style trajectory ids: a new id at every episode start of every row."""
+    starts = rollout.get("is_init").squeeze(-1).long()
+    per_row = starts.cumsum(-1)
+    rows = torch.arange(rollout.shape[0]).unsqueeze(-1) * 1000
+    return per_row + rows

@@ -1,0 +1,180 @@
+"""End to end: every algorithm trains and writes its outputs; learning; resume; config."""
+
+from __future__ import annotations
+
+import csv
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import torch
+from hydra.errors import ConfigCompositionException
+from omegaconf.errors import ConfigKeyError, ValidationError
+
+import algos.trainer as trainer
+from algos import ALGORITHMS
+from algos.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS
+from tests.conftest import compose_config
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def metrics_only(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+    """Drop wall-clock columns: everything else must reproduce exactly."""
+    return [{k: v for k, v in row.items() if k != "wall_time_s"} for row in rows]
+
+
+@pytest.mark.parametrize("n_uavs", [3, 5])
+@pytest.mark.parametrize("algo", list(ALGORITHMS))
+def test_smoke_budget_runs_end_to_end_and_writes_outputs(algo, n_uavs, tmp_path):
+    cfg = compose_config(f"algo={algo}", "budget=smoke", f"env.n_uavs={n_uavs}")
+    summary = trainer.train(cfg, tmp_path)
+    assert summary["status"] == "finished" and summary["frames"] == 1600
+    assert (tmp_path / "config.yaml").read_text().count(f"name: {algo}") == 1
+    assert (tmp_path / "checkpoint.pt").is_file()
+    on_disk = json.loads((tmp_path / "summary.json").read_text())
+    assert on_disk == json.loads(json.dumps(summary))
+    evals = read_csv(tmp_path / "eval.csv")
+    assert tuple(evals[0]) == EVAL_COLUMNS
+    assert [int(row["frames"]) for row in evals] == [0, 800, 1600]
+    assert all(0 <= float(row["targets_found"]) <= 15 for row in evals)
+    train_rows = read_csv(tmp_path / "train.csv")
+    assert tuple(train_rows[0]) == TRAIN_COLUMNS and len(train_rows) == 4
+    if algo != "random":
+        assert summary["updates"] > 0
+        assert float(train_rows[-1]["epsilon"]) < 1.0
+
+
+def test_podqn_beats_random_on_three_uavs(tmp_path):
+    """A fixed-seed PODQN run on 500 episodes finds clearly more targets than random."""
+    budget = [
+        "budget.total_frames=25600", "budget.num_envs=16", "budget.eval_every=25600",
+        "budget.eps_anneal_frames=12800", "budget.learning_starts=1600",
+        "budget.updates_per_episode=0.5", "seed=0",
+    ]  # fmt: skip
+    podqn = trainer.train(compose_config("algo=podqn", *budget), tmp_path / "podqn")
+    random = trainer.train(compose_config("algo=random", *budget), tmp_path / "random")
+    assert random["final"]["targets_found"] < 9  # spec: ~7.2 for 3 UAVs
+    assert podqn["final"]["targets_found"] >= random["final"]["targets_found"] + 4
+
+
+def test_seeded_runs_reproduce_exactly(tmp_path):
+    first = trainer.train(compose_config("algo=qmix", "budget=smoke"), tmp_path / "a")
+    second = trainer.train(compose_config("algo=qmix", "budget=smoke"), tmp_path / "b")
+    assert metrics_only(read_csv(tmp_path / "a" / "eval.csv")) == metrics_only(
+        read_csv(tmp_path / "b" / "eval.csv")
+    )
+    assert first["final"] == second["final"]
+
+
+@pytest.mark.parametrize("algo", ["podqn", "dqn"])
+def test_interrupted_run_resumes_to_the_uninterrupted_result(algo, tmp_path, monkeypatch):
+    overrides = [f"algo={algo}", "budget=smoke", "budget.total_frames=3200",
+                 "budget.eval_every=800", "budget.checkpoint_every=800"]  # fmt: skip
+    reference = trainer.train(compose_config(*overrides), tmp_path / "reference")
+
+    real_evaluate = trainer.evaluate
+    calls = {"n": 0}
+
+    def crash_on_fourth_evaluation(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 4:  # frames=2400: after the checkpoint at 1600, before 2400's
+            raise KeyboardInterrupt
+        return real_evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(trainer, "evaluate", crash_on_fourth_evaluation)
+    with pytest.raises(KeyboardInterrupt):
+        trainer.train(compose_config(*overrides), tmp_path / "resumed")
+    assert not (tmp_path / "resumed" / "summary.json").exists()
+    assert [r["frames"] for r in read_csv(tmp_path / "resumed" / "eval.csv")] == [
+        "0", "800", "1600",
+    ]  # fmt: skip
+    monkeypatch.setattr(trainer, "evaluate", real_evaluate)
+    resumed = trainer.train(compose_config(*overrides), tmp_path / "resumed")
+
+    assert metrics_only(read_csv(tmp_path / "resumed" / "eval.csv")) == metrics_only(
+        read_csv(tmp_path / "reference" / "eval.csv")
+    )
+    assert resumed["final"] == reference["final"]
+    ref_state = torch.load(tmp_path / "reference" / "checkpoint.pt", weights_only=False)
+    new_state = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)
+    for key, value in ref_state["loss"].items():
+        torch.testing.assert_close(new_state["loss"][key], value, rtol=0, atol=0)
+
+
+def test_finished_run_is_skipped_and_left_untouched(tmp_path, capsys):
+    cfg = compose_config("algo=dqn", "budget=smoke")
+    trainer.train(cfg, tmp_path)
+    stamps = {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.is_file()}
+    again = trainer.train(cfg, tmp_path)
+    assert "[skip]" in capsys.readouterr().out
+    assert again["status"] == "finished"
+    assert stamps == {p.name: p.stat().st_mtime_ns for p in tmp_path.iterdir() if p.is_file()}
+
+
+@pytest.mark.parametrize(
+    ("override", "error", "names"),
+    [
+        ("algo.lrr=0.1", ConfigCompositionException, "lrr"),
+        ("env.n_uavs=three", ConfigCompositionException, "n_uavs"),
+        ("algo=ppo", ConfigCompositionException, "podqn"),
+        ("budget.total_framez=10", ConfigCompositionException, "total_framez"),
+    ],
+)
+def test_bad_overrides_fail_before_training_naming_the_key(override, error, names):
+    with pytest.raises(error) as info:
+        compose_config(override)
+    text = str(info.value) + str(info.value.__cause__)
+    assert names in text
+
+
+def test_bad_values_fail_at_validation_naming_the_field(tmp_path):
+    with pytest.raises(ValueError, match="target_update"):
+        trainer.train(compose_config("algo.target_update=sometimes", "budget=smoke"), tmp_path)
+    with pytest.raises(ValueError, match="obs"):
+        trainer.train(compose_config("env.obs=everything", "budget=smoke"), tmp_path)
+    if not torch.cuda.is_available():
+        with pytest.raises(ValueError, match="CUDA is not available"):
+            trainer.train(compose_config("device=cuda", "budget=smoke"), tmp_path)
+
+
+def test_cli_rejects_a_mistyped_override_with_a_clear_message(tmp_path):
+    result = subprocess.run(
+        [sys.executable, "-m", "benchmarks.train", "algo.learning_rate=1", f"out_dir={tmp_path}"],
+        cwd=ROOT, capture_output=True, text=True, timeout=120,
+    )  # fmt: skip
+    assert result.returncode != 0
+    assert "learning_rate" in result.stderr
+    assert not any(tmp_path.iterdir())
+
+
+@pytest.mark.parametrize("logger", ["wandb", "tensorboard"])
+def test_optional_loggers_work_offline(logger, tmp_path, monkeypatch):
+    monkeypatch.setenv("WANDB_MODE", "offline")
+    monkeypatch.setenv("WANDB_SILENT", "true")
+    cfg = compose_config("algo=dqn", "budget=smoke", f"logger={logger}")
+    trainer.train(cfg, tmp_path)
+    produced = {p.name for p in tmp_path.rglob("*")}
+    if logger == "wandb":
+        assert any(name.startswith("offline-run") for name in produced)
+    else:
+        assert any(name.startswith("events.out.tfevents") for name in produced)
+
+
+def test_structured_config_types_survive_composition():
+    cfg = compose_config("env.n_uavs=4", "algo=podqn")
+    assert cfg.env.n_uavs == 4 and isinstance(cfg.env.n_uavs, int)
+    assert cfg.algo.target_update == "soft" and cfg.algo.tau == pytest.approx(0.05)
+    assert type(cfg.env).__name__ == "EnvConfig"
+    raw = compose_config(typed=False)
+    with pytest.raises((ValidationError, ConfigKeyError)):
+        raw.env.n_uavs = "many"
+    assert os.path.isfile(ROOT / "conf" / "algo" / "podqn.yaml")
