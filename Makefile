@@ -45,7 +45,8 @@ bench-train: $(STAMP)
 # The paper's grid as one Hydra multirun, then the tables and plots.
 reproduce: $(STAMP)
 	$(PY) -m benchmarks.train -m algo=$(ALGOS) env.n_uavs=$(UAVS) seed=$(SEEDS) \
-	    budget=$(BUDGET) out_dir=$(OUT) hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
+	    budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
+	    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
 	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)
 
 smoke:

@@ -1,4 +1,4 @@
-# A cell in about 1-2 minutes on a 2-core CPU (one core per cell), long enough that
+# A cell in about 1-2 minutes on one core of a 2-core CPU, long enough that
 # PODQN clearly learns: 1,600 episodes, epsilon annealed over the first half.
 defaults:
   - budget_schema
@@ -9,5 +9,5 @@ eval_every: 4_000
 eval_episodes: 20
 eps_anneal_frames: 40_000
 learning_starts: 1_600
-updates_per_episode: 1.0
+updates_per_episode: 0.5
 checkpoint_every: 20_000
