@@ -68,6 +68,64 @@ def first_episodes(batch: TensorDictBase) -> TensorDictBase:
     return batch[traj_ids == traj_ids[:, :1]]
 
 
+def replay_episodes(batch: TensorDictBase, algo: Algorithm) -> TensorDictBase:
+    """A collected batch as the replay buffer stores it: whole episodes, only needed keys."""
+    return first_episodes(batch).select(*algo.replay_keys(), strict=False)
+
+
+def make_policy(algo: Algorithm, device) -> tuple[Any, Any, Any]:
+    """(greedy actor, epsilon-greedy module or None, the policy the collector runs)."""
+    actor = algo.make_actor().to(device)
+    exploration = algo.make_exploration().to(device) if algo.learns else None
+    policy = TensorDictSequential(actor, exploration) if algo.learns else actor
+    return actor, exploration, policy
+
+
+def make_replay_buffer(cfg, algo: Algorithm, device) -> TensorDictReplayBuffer:
+    """Capacity and batch counted in episodes (SPEC §3)."""
+    t_limit = cfg.env.t_limit
+    capacity = cfg.algo.buffer_episodes * t_limit
+    if algo.recurrent:
+        sampler = SliceSampler(
+            slice_len=t_limit,
+            traj_key=("collector", "traj_ids"),
+            strict_length=False,  # successful episodes are shorter than t_limit
+            output_layout="batch_time",  # [32, t_limit] with ("collector", "mask")
+        )
+    else:
+        sampler = RandomSampler()
+    # TensorDictReplayBuffer, not ReplayBuffer: only it writes the sampler's info (the
+    # padding mask of short episodes) into the sampled batch.
+    return TensorDictReplayBuffer(
+        storage=LazyTensorStorage(capacity, device=device),
+        sampler=sampler,
+        batch_size=cfg.algo.batch_episodes * t_limit,
+    )
+
+
+def make_collector(env: EnvBase, policy, frames_per_batch: int, n_batches: int, device):
+    """A collector whose every batch is fresh, whole episodes (it resets each iteration)."""
+    return Collector(
+        env,
+        policy,
+        frames_per_batch=frames_per_batch,
+        total_frames=max(n_batches, 1) * frames_per_batch,
+        reset_at_each_iter=True,
+        device=device,
+        auto_register_policy_transforms=False,  # with_transforms() already added them
+    )
+
+
+def make_learner(cfg, algo: Algorithm, actor, device) -> tuple[Any, Any, Any]:
+    """(loss module, target-network updater, optimizer); all None for a non-learner."""
+    if not algo.learns:
+        return None, None, None
+    loss_module = algo.make_loss(actor).to(device)
+    target_updater = algo.make_target_updater(loss_module)
+    optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.algo.lr)
+    return loss_module, target_updater, optimizer
+
+
 def buffer_snapshot(buffer: ReplayBuffer) -> dict[str, Any] | None:
     """The filled part of the buffer and its write cursor (state_dict() would save the
     whole preallocated storage: hundreds of MB for a mostly empty buffer)."""
@@ -114,37 +172,17 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     env = with_transforms(base_env, algo)
     eval_seed = cfg.seed + EVAL_SEED_OFFSET
     eval_env = with_transforms(make_env(cfg, budget.eval_episodes, eval_seed, device), algo)
-    actor = algo.make_actor().to(device)
-    exploration = algo.make_exploration().to(device) if algo.learns else None
-    policy = TensorDictSequential(actor, exploration) if algo.learns else actor
+    actor, exploration, policy = make_policy(algo, device)
 
     # -- collector: every batch is num_envs fresh, whole episodes --------------------
     frames_per_batch = budget.num_envs * t_limit
     n_batches = math.ceil(budget.total_frames / frames_per_batch)
 
     # -- replay buffer: capacity and batch counted in episodes (SPEC §3) --------------
-    capacity = cfg.algo.buffer_episodes * t_limit
-    if algo.recurrent:
-        sampler = SliceSampler(
-            slice_len=t_limit,
-            traj_key=("collector", "traj_ids"),
-            strict_length=False,  # successful episodes are shorter than t_limit
-            output_layout="batch_time",  # [32, t_limit] with ("collector", "mask")
-        )
-    else:
-        sampler = RandomSampler()
-    # TensorDictReplayBuffer, not ReplayBuffer: only it writes the sampler's info (the
-    # padding mask of short episodes) into the sampled batch.
-    buffer = TensorDictReplayBuffer(
-        storage=LazyTensorStorage(capacity, device=device),
-        sampler=sampler,
-        batch_size=cfg.algo.batch_episodes * t_limit,
-    )
+    buffer = make_replay_buffer(cfg, algo, device)
 
     # -- loss, target network, optimizer ---------------------------------------------
-    loss_module = algo.make_loss(actor).to(device) if algo.learns else None
-    target_updater = algo.make_target_updater(loss_module) if algo.learns else None
-    optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.algo.lr) if algo.learns else None
+    loss_module, target_updater, optimizer = make_learner(cfg, algo, actor, device)
 
     # -- logger ------------------------------------------------------------------------
     logger = make_logger(cfg, run.path)
@@ -185,15 +223,7 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
         logger.log(metrics, step=state["frames"], prefix="eval")
 
     remaining = n_batches - state["batches"]
-    collector = Collector(
-        env,
-        policy,
-        frames_per_batch=frames_per_batch,
-        total_frames=max(remaining, 1) * frames_per_batch,
-        reset_at_each_iter=True,
-        device=device,
-        auto_register_policy_transforms=False,  # with_transforms() already added them
-    )
+    collector = make_collector(env, policy, frames_per_batch, remaining, device)
     # Restore the generators after building everything: construction may draw from them.
     if checkpoint is not None:
         torch.set_rng_state(checkpoint["rng"]["torch"])
@@ -212,7 +242,7 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
         epsilon = epsilon_at(state["frames"], cfg)
         if exploration is not None:
             exploration.eps.fill_(epsilon)
-        episodes = first_episodes(next(batches)).select(*algo.replay_keys(), strict=False)
+        episodes = replay_episodes(next(batches), algo)
         collect_time = time.perf_counter() - start
         state["batches"] += 1
         state["frames"] += frames_per_batch

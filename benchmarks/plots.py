@@ -1,0 +1,261 @@
+"""Training-curve figures in the layout of the paper's Figures 9 and 10 (PNG bytes).
+
+Each curve is the mean over seeds of the greedy evaluation (eval.csv) against
+environment frames. Seeds are aligned on the union of their evaluation frames, linearly
+interpolated, over the frame range every seed covers (no extrapolation). The shaded band
+is a 95% percentile-bootstrap CI of the mean with 3 or more seeds, the min-max over seeds
+with 2, and absent with 1; the figure's subtitle says which bands it shows.
+
+Figures are drawn with the object-oriented Agg API (no pyplot, no global state), so
+rendering works headless and in threads. Colours are the Okabe-Ito colour-blind-safe
+palette; Random is also dashed and PODQN drawn thicker, so lines differ without colour.
+"""
+
+from __future__ import annotations
+
+import io
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+from matplotlib.axes import Axes
+from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
+from matplotlib.ticker import EngFormatter
+
+from benchmarks.paper_numbers import display_name
+from benchmarks.report import bootstrap_mean_ci
+
+DPI = 150
+FIG9_SIZE_IN = (11.0, 11.5)
+FIG10_SIZE_IN = (11.0, 4.6)
+CURVE_BOOTSTRAP_RESAMPLES = 2_000  # per evaluation point; plenty for a drawn band
+CURVE_METRICS = (("targets_found", "Targets found"), ("episode_reward", "Episode reward (team)"))
+BAND_ALPHA = 0.16
+
+OKABE_ITO = {
+    "black": "#000000",
+    "orange": "#E69F00",
+    "sky_blue": "#56B4E9",
+    "bluish_green": "#009E73",
+    "blue": "#0072B2",
+    "vermillion": "#D55E00",
+    "reddish_purple": "#CC79A7",
+    "grey": "#7F7F7F",
+}
+
+
+@dataclass(frozen=True)
+class LineStyle:
+    """How one curve is drawn."""
+
+    colour: str
+    dashes: str = "-"
+    width: float = 1.7
+    zorder: int = 2
+
+
+ALGO_STYLES: Mapping[str, LineStyle] = {
+    "random": LineStyle(OKABE_ITO["black"], "--", 1.5),
+    "dqn": LineStyle(OKABE_ITO["orange"]),
+    "double_dqn": LineStyle(OKABE_ITO["sky_blue"]),
+    "dueling_dqn": LineStyle(OKABE_ITO["bluish_green"]),
+    "vdn": LineStyle(OKABE_ITO["reddish_purple"]),
+    "qmix": LineStyle(OKABE_ITO["blue"]),
+    "podqn": LineStyle(OKABE_ITO["vermillion"], "-", 2.4, 3),
+}
+N_UAVS_COLOURS = (OKABE_ITO["blue"], OKABE_ITO["orange"], OKABE_ITO["bluish_green"])
+EXTRA_COLOURS = (OKABE_ITO["grey"], OKABE_ITO["reddish_purple"], OKABE_ITO["sky_blue"])
+
+
+@dataclass(frozen=True)
+class CurveBand:
+    """Mean curve over seeds with its band (`band` is "ci", "minmax" or "none")."""
+
+    frames: np.ndarray
+    mean: np.ndarray
+    low: np.ndarray
+    high: np.ndarray
+    n_seeds: int
+    band: str
+
+
+def aggregate_curves(curves: Sequence[pd.DataFrame], metric: str) -> CurveBand | None:
+    """Align seeds' curves on shared frames and reduce them; None if they do not overlap."""
+    if not curves:
+        return None
+    start = max(float(c["frames"].iloc[0]) for c in curves)
+    stop = min(float(c["frames"].iloc[-1]) for c in curves)
+    frames = np.unique(np.concatenate([c["frames"].to_numpy(dtype=float) for c in curves]))
+    frames = frames[(frames >= start) & (frames <= stop)]
+    if frames.size == 0:
+        return None
+    values = np.stack(
+        [np.interp(frames, c["frames"].to_numpy(float), c[metric].to_numpy(float)) for c in curves]
+    )
+    mean = values.mean(axis=0)
+    if len(curves) >= 3:
+        low, high = bootstrap_mean_ci(values, axis=0, n_resamples=CURVE_BOOTSTRAP_RESAMPLES)
+        band = "ci"
+    elif len(curves) == 2:
+        low, high, band = values.min(axis=0), values.max(axis=0), "minmax"
+    else:
+        low, high, band = mean, mean, "none"
+    return CurveBand(frames, mean, np.asarray(low), np.asarray(high), len(curves), band)
+
+
+def _draw(axes: Axes, curve: CurveBand, style: LineStyle, label: str) -> None:
+    """One mean line and its shaded band."""
+    axes.plot(
+        curve.frames,
+        curve.mean,
+        color=style.colour,
+        linestyle=style.dashes,
+        linewidth=style.width,
+        zorder=style.zorder,
+        label=label,
+        marker="o" if curve.frames.size == 1 else None,  # a lone evaluation is still visible
+    )
+    if curve.band != "none":
+        axes.fill_between(
+            curve.frames,
+            curve.low,
+            curve.high,
+            color=style.colour,
+            alpha=BAND_ALPHA,
+            linewidth=0,
+            zorder=style.zorder - 1,
+        )
+
+
+def _style_axes(axes: Axes, title: str, ylabel: str, empty_note: str | None) -> None:
+    """Title, labels, grid and a frame-count formatter; a note if nothing was drawn."""
+    axes.set_title(title, loc="left", fontsize=11)
+    axes.set_xlabel("Environment frames")
+    axes.set_ylabel(ylabel)
+    axes.xaxis.set_major_formatter(EngFormatter(sep=""))
+    axes.grid(True, color="#DDDDDD", linewidth=0.7)
+    axes.set_axisbelow(True)
+    for side in ("top", "right"):
+        axes.spines[side].set_visible(False)
+    if empty_note:
+        axes.text(
+            0.5,
+            0.5,
+            empty_note,
+            transform=axes.transAxes,
+            ha="center",
+            va="center",
+            color=OKABE_ITO["grey"],
+        )
+
+
+def _band_caption(bands: Sequence[CurveBand]) -> str:
+    """What the lines and shaded bands of a figure show."""
+    kinds = {b.band for b in bands}
+    seeds = sorted({b.n_seeds for b in bands})
+    seed_text = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}-{seeds[-1]}"
+    parts = {
+        "ci": "95% bootstrap CI of the mean (≥3 seeds)",
+        "minmax": "min-max over seeds (2 seeds)",
+        "none": "no band (1 seed)",
+    }
+    shaded = "; ".join(parts[k] for k in ("ci", "minmax", "none") if k in kinds)
+    return f"Lines: mean over {seed_text} seeds of the greedy evaluation. Shaded: {shaded}."
+
+
+def _png_bytes(figure: Figure) -> bytes:
+    """The figure as PNG bytes at `DPI` (size fixed by the figure size, not cropped)."""
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=DPI, facecolor="white")
+    return buffer.getvalue()
+
+
+def _algo_style(algo: str, index: int) -> LineStyle:
+    """The algorithm's fixed style; unknown algorithms get a spare colour, dotted."""
+    return ALGO_STYLES.get(algo) or LineStyle(EXTRA_COLOURS[index % len(EXTRA_COLOURS)], ":")
+
+
+def render_fig9(
+    curves: Mapping[tuple[str, int], Sequence[pd.DataFrame]],
+    algos: Sequence[str],
+    n_uavs: Sequence[int],
+) -> bytes:
+    """Figure 9: rows = UAV counts, columns = targets found / episode reward, a line per algo."""
+    figure = Figure(
+        figsize=(FIG9_SIZE_IN[0], FIG9_SIZE_IN[1] * len(n_uavs) / 3), layout="constrained"
+    )
+    grid = figure.subplots(
+        len(n_uavs), len(CURVE_METRICS), squeeze=False, sharex=True, sharey="col"
+    )
+    drawn: list[CurveBand] = []
+    for row, n in enumerate(n_uavs):
+        for column, (metric, label) in enumerate(CURVE_METRICS):
+            axes = grid[row, column]
+            before = len(drawn)
+            for index, algo in enumerate(algos):
+                curve = aggregate_curves(curves.get((algo, n), ()), metric)
+                if curve is not None:
+                    _draw(axes, curve, _algo_style(algo, index), display_name(algo))
+                    drawn.append(curve)
+            panel = chr(ord("a") + row * len(CURVE_METRICS) + column)
+            note = None if len(drawn) > before else "no finished runs"
+            _style_axes(axes, f"({panel}) {n} UAVs: {label.lower()}", label, note)
+            if row < len(n_uavs) - 1:
+                axes.set_xlabel("")
+    handles = [
+        Line2D([], [], color=s.colour, linestyle=s.dashes, linewidth=s.width, label=display_name(a))
+        for i, a in enumerate(algos)
+        if any(curves.get((a, n)) for n in n_uavs)
+        for s in [_algo_style(a, i)]
+    ]
+    title = "Training curves per algorithm (layout of the paper's Figure 9)"
+    if handles:  # the title heads the legend, so constrained layout stacks them cleanly
+        figure.legend(
+            handles=handles,
+            loc="outside upper center",
+            ncol=len(handles),
+            frameon=False,
+            fontsize=11,
+            handlelength=2.6,
+            title=title,
+            title_fontproperties={"size": 13, "weight": "bold"},
+        )
+    else:
+        figure.suptitle(title, fontsize=13, fontweight="bold")
+    if drawn:
+        figure.supxlabel(_band_caption(drawn), fontsize=9.5, color="#444444")
+    return _png_bytes(figure)
+
+
+def render_fig10(
+    curves: Mapping[tuple[str, int], Sequence[pd.DataFrame]],
+    n_uavs: Sequence[int],
+    algo: str = "podqn",
+) -> bytes:
+    """Figure 10: one algorithm (PODQN) across UAV counts, a line per UAV count."""
+    figure = Figure(figsize=FIG10_SIZE_IN, layout="constrained")
+    grid = figure.subplots(1, len(CURVE_METRICS), squeeze=False)
+    drawn: list[CurveBand] = []
+    for column, (metric, label) in enumerate(CURVE_METRICS):
+        axes = grid[0, column]
+        before = len(drawn)
+        for index, n in enumerate(n_uavs):
+            curve = aggregate_curves(curves.get((algo, n), ()), metric)
+            if curve is not None:
+                colour = (N_UAVS_COLOURS + EXTRA_COLOURS)[index % 6]
+                _draw(axes, curve, LineStyle(colour, width=2.0), f"{n} UAVs")
+                drawn.append(curve)
+        note = None if len(drawn) > before else f"no finished {display_name(algo)} runs"
+        _style_axes(axes, f"({chr(ord('a') + column)}) {label}", label, note)
+        if len(drawn) > before:
+            axes.legend(frameon=False, fontsize=10)
+    figure.suptitle(
+        f"{display_name(algo)} across UAV counts (layout of the paper's Figure 10)",
+        fontsize=13,
+        fontweight="bold",
+    )
+    if drawn:
+        figure.supxlabel(_band_caption(drawn), fontsize=9.5, color="#444444")
+    return _png_bytes(figure)

@@ -1,0 +1,237 @@
+"""Training throughput: collection frames/s and gradient updates/s of every algorithm.
+
+    python -m benchmarks.train_throughput [--algos dqn,podqn] [--n-uavs 3,5] [--threads 1]
+        [--updates 20] [--batches 3] [--quick] [--out bench_out/train_throughput.csv]
+
+For each (algorithm, n_uavs) cell, with the default budget and the paper env, the
+pieces are built by the trainer's own helpers (`algos.trainer`: make_env,
+with_transforms, make_policy, make_replay_buffer, make_learner, make_collector,
+replay_episodes), so what is timed is what `train()` runs:
+
+- collection: one warm-up batch, then `--batches` timed batches of the exploration
+  policy (num_envs whole episodes each, epsilon at its frame-0 value), each timed like
+  the trainer's `collect_time`: the collector's next batch plus cutting it to the
+  replay keys. Every batch goes into the replay buffer;
+- updates: on that filled buffer, 3 warm-up then `--updates` timed calls of
+  `trainer.update` (sample, loss, backward, clip, Adam step), each followed by the
+  target updater's step, as in the training loop.
+
+Rates are medians over the timed batches / updates, which a busy machine (other jobs
+on the 2 cores) disturbs less than a mean. `s_per_1k_episodes` is the wall time 1,000
+episodes of the default budget would take at these rates: 1,000 * t_limit frames of
+collection plus 1,000 * budget.updates_per_episode updates (random: collection only).
+The default `--threads 1` is the setting of each job in a 2-job sweep (`make reproduce`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import math
+import os
+import statistics
+import time
+import warnings
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import torch
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from algos import trainer
+from algos.registry import ALGORITHMS, get_algorithm
+from algos.run_folder import write_csv
+from conf.schema import register_configs
+
+CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+WARMUP_UPDATES = 3
+WARMUP_BATCHES = 1
+FULL = {"algos": tuple(ALGORITHMS), "n_uavs": (3, 5), "updates": 20, "batches": 3}
+QUICK = {"algos": ("dqn", "podqn"), "n_uavs": (3,), "updates": 2, "batches": 1}
+EPISODES = 1_000  # the horizon of s_per_1k_episodes
+CSV_COLUMNS = (
+    "algo",
+    "n_uavs",
+    "threads",
+    "num_envs",
+    "t_limit",
+    "batches_timed",
+    "updates_timed",
+    "frames_per_s",
+    "updates_per_s",
+    "updates_per_episode",
+    "collect_s_per_1k_episodes",
+    "update_s_per_1k_episodes",
+    "s_per_1k_episodes",
+)
+
+
+def compose_config(*overrides: str):
+    """The typed config exactly as the CLI (`benchmarks.train`) composes it."""
+    register_configs()
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose("config", overrides=["progress=false", *overrides])
+    return OmegaConf.to_object(cfg)
+
+
+def measure_cell(
+    algo_name: str, n_uavs: int, threads: int, n_updates: int, n_batches: int, seed: int = 0
+) -> dict[str, Any]:
+    cfg = compose_config(
+        f"algo={algo_name}", f"env.n_uavs={n_uavs}", f"threads={threads}", f"seed={seed}"
+    )
+    cfg.env.validate()
+    cfg.algo.validate()
+    device = trainer.resolve_device(cfg.device)
+    budget, t_limit = cfg.budget, cfg.env.t_limit
+    torch.manual_seed(cfg.seed)
+
+    base_env = trainer.make_env(cfg, budget.num_envs, cfg.seed, device)
+    algo = get_algorithm(cfg.algo.name)(cfg.algo, base_env)
+    env = trainer.with_transforms(base_env, algo)
+    actor, exploration, policy = trainer.make_policy(algo, device)
+    frames_per_batch = budget.num_envs * t_limit
+    buffer = trainer.make_replay_buffer(cfg, algo, device)
+    loss_module, target_updater, optimizer = trainer.make_learner(cfg, algo, actor, device)
+    collector = trainer.make_collector(
+        env, policy, frames_per_batch, WARMUP_BATCHES + n_batches, device
+    )
+    if exploration is not None:
+        exploration.eps.fill_(trainer.epsilon_at(0, cfg))
+
+    # -- collection ----------------------------------------------------------------------
+    batches = iter(collector)
+    batch_times = []
+    for index in range(WARMUP_BATCHES + n_batches):
+        start = time.perf_counter()
+        episodes = trainer.replay_episodes(next(batches), algo)
+        elapsed = time.perf_counter() - start
+        if index >= WARMUP_BATCHES:
+            batch_times.append(elapsed)
+        if algo.learns:
+            buffer.extend(episodes)
+    collector.shutdown()
+    frames_per_s = frames_per_batch / statistics.median(batch_times)
+
+    # -- gradient updates on the filled buffer -------------------------------------------
+    updates_per_s = math.nan
+    if algo.learns:
+        update_times = []
+        for index in range(WARMUP_UPDATES + n_updates):
+            start = time.perf_counter()
+            trainer.update(algo, buffer, loss_module, optimizer, cfg)
+            target_updater.step()
+            elapsed = time.perf_counter() - start
+            if index >= WARMUP_UPDATES:
+                update_times.append(elapsed)
+        updates_per_s = 1.0 / statistics.median(update_times)
+
+    ratio = budget.updates_per_episode if algo.learns else 0.0
+    collect_s = EPISODES * t_limit / frames_per_s
+    update_s = EPISODES * ratio / updates_per_s if algo.learns else 0.0
+    return {
+        "algo": algo_name,
+        "n_uavs": n_uavs,
+        "threads": threads,
+        "num_envs": budget.num_envs,
+        "t_limit": t_limit,
+        "batches_timed": n_batches,
+        "updates_timed": n_updates if algo.learns else 0,
+        "frames_per_s": round(frames_per_s, 1),
+        "updates_per_s": round(updates_per_s, 2),
+        "updates_per_episode": ratio,
+        "collect_s_per_1k_episodes": round(collect_s, 2),
+        "update_s_per_1k_episodes": round(update_s, 2),
+        "s_per_1k_episodes": round(collect_s + update_s, 2),
+    }
+
+
+TABLE = (  # (column, title, format)
+    ("algo", "algo", "{:<11}"),
+    ("n_uavs", "n_uavs", "{:>6d}"),
+    ("frames_per_s", "frames/s", "{:>9,.0f}"),
+    ("updates_per_s", "updates/s", "{:>9.1f}"),
+    ("collect_s_per_1k_episodes", "collect s/1k ep", "{:>15.1f}"),
+    ("update_s_per_1k_episodes", "update s/1k ep", "{:>14.1f}"),
+    ("s_per_1k_episodes", "s/1k episodes", "{:>13.1f}"),
+)
+
+
+def table_header() -> str:
+    cells = []
+    for key, title, fmt in TABLE:
+        width = len(fmt.format("" if key == "algo" else 0))
+        cells.append(title.ljust(width) if key == "algo" else title.rjust(width))
+    return "  ".join(cells)
+
+
+def format_row(row: dict[str, Any]) -> str:
+    cells = []
+    for key, _, fmt in TABLE:
+        value = row[key]
+        if isinstance(value, float) and math.isnan(value):
+            cells.append("-".rjust(len(fmt.format(0))))
+        else:
+            cells.append(fmt.format(value))
+    return "  ".join(cells)
+
+
+def parse_list(text: str) -> list[str]:
+    return [item.strip() for item in text.split(",") if item.strip()]
+
+
+def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--algos", help=f"comma-separated (default: all {len(ALGORITHMS)})")
+    parser.add_argument("--n-uavs", help="comma-separated (default: 3,5)")
+    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1)")
+    parser.add_argument("--updates", type=int, help="timed updates per cell (20)")
+    parser.add_argument("--batches", type=int, help="timed collection batches per cell (3)")
+    parser.add_argument(
+        "--quick", action="store_true", help="smoke test: dqn,podqn, n_uavs=3, 1 batch, 2 updates"
+    )
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--out", type=Path, default=Path("bench_out/train_throughput.csv"))
+    args = parser.parse_args(argv)
+
+    # --quick changes only the defaults: an explicit option still wins.
+    defaults = QUICK if args.quick else FULL
+    algos = parse_list(args.algos) if args.algos else list(defaults["algos"])
+    n_uavs_grid = [int(n) for n in parse_list(args.n_uavs)] if args.n_uavs else None
+    n_uavs_grid = n_uavs_grid or list(defaults["n_uavs"])
+    n_updates = args.updates if args.updates is not None else defaults["updates"]
+    n_batches = args.batches if args.batches is not None else defaults["batches"]
+    for name in algos:
+        get_algorithm(name)  # fail on a typo before anything runs
+    if min(args.threads, n_updates, n_batches) < 1:
+        parser.error("--threads, --updates and --batches must be >= 1")
+    torch.set_num_threads(args.threads)
+    logging.getLogger("torchrl").setLevel(logging.WARNING)
+
+    load, cores = os.getloadavg()[0], os.cpu_count() or 1
+    print(
+        f"training throughput on {args.threads} torch thread(s) (cpu), default budget; "
+        f"median of {n_batches} batch(es) after {WARMUP_BATCHES} warm-up, and of {n_updates} "
+        f"update(s) after {WARMUP_UPDATES} warm-up; 1-min load {load:.1f} on {cores} cores"
+    )
+    print(table_header(), flush=True)
+    started = time.perf_counter()
+    rows = []
+    for name in algos:
+        for n_uavs in n_uavs_grid:
+            with warnings.catch_warnings():
+                warnings.simplefilter(
+                    "ignore", UserWarning
+                )  # e.g. the parameter-less random policy
+                row = measure_cell(name, n_uavs, args.threads, n_updates, n_batches, args.seed)
+            rows.append(row)
+            print(format_row(row), flush=True)
+    write_csv(args.out, CSV_COLUMNS, rows)
+    print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()

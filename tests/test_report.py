@@ -1,0 +1,382 @@
+"""The sweep report (benchmarks.report, benchmarks.plots) on fabricated run folders."""
+
+from __future__ import annotations
+
+import json
+import struct
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from benchmarks import plots, report
+from benchmarks.paper_numbers import ALGOS, N_UAVS, TABLE4
+from benchmarks.report import CorruptRunError, build_report, main
+
+EVAL_FRAMES = tuple(range(0, 10_001, 1_000))
+
+# SPEC §5, copied verbatim: the paper column must match this transcription.
+SPEC_TABLE4 = """
+| 3 | 7.3 / -74.35 | 5.9 / -489.5 | 6.00 / -429.0 | 4.8 / -1479 | 8.50 / -451.0 | 12.35 / -348.5 | 15.0 / 1248.05 |
+| 4 | 7.85 / -61.2 | 8.55 / -1336 | 10.4 / -226 | 12.55 / -1219.5 | 10.9 / 27 | 13.7 / -790 | 14.9 / 1237 |
+| 5 | 13.35 / -56.6 | 6.3 / -2446 | 10.4 / -384 | 15 / 1210.95 | 14 / -348 | 14.25 / -207.55 | 15.0 / 1443 |
+"""
+
+
+def learning_curve(
+    final_targets: float, seed: int, frames: Sequence[int] = EVAL_FRAMES
+) -> pd.DataFrame:
+    """A plausible eval.csv: targets rise from ~3 towards `final_targets`, reward follows."""
+    rng = np.random.default_rng(seed)
+    x = np.asarray(frames, dtype=float)
+    progress = 1 - np.exp(-3 * x / max(x[-1], 1.0))
+    targets = 3 + (final_targets - 3) * progress + rng.normal(0, 0.4, x.size) * (x > 0)
+    targets[-1] = final_targets
+    targets = np.clip(targets, 0, 15)
+    return pd.DataFrame(
+        {
+            "frames": frames,
+            "episodes": (x // 50).astype(int),
+            "updates": (x // 4).astype(int),
+            "wall_time_s": x / 500,
+            "targets_found": targets,
+            "episode_reward": 100 * targets - 600,
+            "success_rate": np.clip((targets - 14) / 1, 0, 1),
+            "episode_length": 50 - 20 * np.clip((targets - 14), 0, 1),
+        }
+    )
+
+
+def make_run(
+    sweep: Path,
+    algo: str,
+    n_uavs: int,
+    seed: int,
+    *,
+    final_targets: float = 8.0,
+    curve: pd.DataFrame | None = None,
+    status: str | None = "finished",
+    budget: str = "smoke",
+) -> Path:
+    """Fabricate one run folder in the training side's exact layout; returns the folder.
+
+    `final` in summary.json is the curve's last row; `best` is its best-targets row.
+    `status=None` writes no summary.json (an interrupted run).
+    """
+    run_dir = sweep / algo / f"n{n_uavs}" / f"seed{seed}"
+    run_dir.mkdir(parents=True, exist_ok=True)
+    curve = learning_curve(final_targets, seed) if curve is None else curve
+    (run_dir / "config.yaml").write_text(
+        f"algo:\n  name: {algo}\nenv:\n  n_uavs: {n_uavs}\nseed: {seed}\nbudget:\n  name: {budget}\n"
+    )
+    curve.to_csv(run_dir / "eval.csv", index=False)
+    pd.DataFrame(
+        {
+            "frames": curve["frames"],
+            "updates": curve["updates"],
+            "loss": 0.1,
+            "epsilon": 0.05,
+            "frames_per_s": 900.0,
+            "updates_per_s": 200.0,
+        }
+    ).to_csv(run_dir / "train.csv", index=False)
+    (run_dir / "checkpoint.pt").write_bytes(b"\0")
+    if status is None:
+        return run_dir
+    metrics = list(report.METRICS)
+    last = curve.iloc[-1]
+    best = curve.loc[curve["targets_found"].idxmax()]
+    summary = {
+        "status": status,
+        "algo": algo,
+        "n_uavs": n_uavs,
+        "seed": seed,
+        "budget": budget,
+        "frames": int(last["frames"]),
+        "episodes": int(last["episodes"]),
+        "updates": int(last["updates"]),
+        "wall_time_s": float(last["wall_time_s"]),
+        "device": "cpu",
+        "final": {m: float(last[m]) for m in metrics},
+        "best": {m: float(best[m]) for m in metrics},
+        "versions": {
+            "torch": "2.15.0",
+            "torchrl": "0.15.0",
+            "tensordict": "0.15.7",
+            "python": "3.11.9",
+            "uav_search_bench": "0.1.0",
+        },
+    }
+    (run_dir / "summary.json").write_text(json.dumps(summary, indent=2))
+    return run_dir
+
+
+def make_full_sweep(sweep: Path, seeds: Sequence[int] = (0, 1, 2)) -> None:
+    """Every algo x n_uavs x seed; final targets differ per algo so cells are distinct."""
+    for a, algo in enumerate(ALGOS):
+        for n in N_UAVS:
+            for seed in seeds:
+                make_run(sweep, algo, n, seed, final_targets=6 + a + 0.5 * (n - 3) + 0.3 * seed)
+
+
+def table_cell(table: pd.DataFrame, n: int, metric: str, statistic: str, algo: str) -> float:
+    """One value of table4.csv as read back from disk."""
+    row = table[
+        (table["n_uavs"] == n) & (table["metric"] == metric) & (table["statistic"] == statistic)
+    ]
+    assert len(row) == 1
+    return float(row[algo].iloc[0])
+
+
+def png_size(path: Path) -> tuple[int, int]:
+    """(width, height) from a PNG's IHDR chunk."""
+    header = path.read_bytes()[:24]
+    assert header[:8] == b"\x89PNG\r\n\x1a\n"
+    return struct.unpack(">II", header[16:24])
+
+
+@pytest.fixture(scope="module")
+def full_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """A complete 7 x 3 x 3-seed sweep, reported once into its own folder."""
+    sweep = tmp_path_factory.mktemp("sweep")
+    make_full_sweep(sweep)
+    build_report(sweep)
+    return sweep
+
+
+def test_results_csv_has_one_row_per_finished_run(full_report: Path) -> None:
+    results = pd.read_csv(full_report / "results.csv")
+    assert list(results.columns) == list(report.RESULT_COLUMNS)
+    assert len(results) == len(ALGOS) * len(N_UAVS) * 3
+    assert not results.duplicated(["algo", "n_uavs", "seed"]).any()
+    row = results[(results["algo"] == "podqn") & (results["n_uavs"] == 4) & (results["seed"] == 1)]
+    assert row["final_targets_found"].item() == pytest.approx(6 + 6 + 0.5 + 0.3)
+    assert row["torch_version"].item() == "2.15.0"
+    assert row["budget"].item() == "smoke"
+
+
+def test_table4_covers_every_cell_of_a_complete_grid(full_report: Path) -> None:
+    table = pd.read_csv(full_report / "table4.csv")
+    assert list(table.columns) == ["n_uavs", "metric", "statistic", *ALGOS]
+    assert len(table) == len(N_UAVS) * len(report.METRICS) * len(report.STATISTICS)
+    seeds = table[table["statistic"] == "n_seeds"]
+    assert (seeds[list(ALGOS)] == 3).all().all()
+    means = table[table["statistic"] == "mean"]
+    assert not means[list(ALGOS)].isna().any().any()
+    missing = (full_report / "missing.txt").read_text().splitlines()
+    assert [line for line in missing if not line.startswith("#")] == []
+
+
+def test_paper_column_matches_spec(full_report: Path) -> None:
+    table = pd.read_csv(full_report / "table4.csv")
+    for line in SPEC_TABLE4.strip().splitlines():
+        n_text, *cells = (c.strip() for c in line.strip("|").split("|"))
+        for algo, cell in zip(ALGOS, cells, strict=True):
+            targets, reward = (float(v) for v in cell.split("/"))
+            n = int(n_text)
+            assert TABLE4["targets_found"][n][algo] == targets
+            assert TABLE4["episode_reward"][n][algo] == reward
+            assert table_cell(table, n, "targets_found", "paper", algo) == targets
+            assert table_cell(table, n, "episode_reward", "paper", algo) == reward
+    no_paper = table[(table["statistic"] == "paper") & (table["metric"] == "success_rate")]
+    assert no_paper[list(ALGOS)].isna().all().all()
+
+
+def test_table4_mean_std_ci_iqm_on_known_values(tmp_path: Path) -> None:
+    values = [12.0, 14.0, 15.0, 13.0]
+    for seed, value in enumerate(values):
+        make_run(tmp_path, "podqn", 3, seed, final_targets=value)
+    for seed in range(4):
+        make_run(tmp_path, "dqn", 3, seed, final_targets=7.5)  # identical seeds
+    build_report(tmp_path, algos=["dqn", "podqn"], n_uavs=[3])
+    table = pd.read_csv(tmp_path / "table4.csv")
+    mean = table_cell(table, 3, "targets_found", "mean", "podqn")
+    assert mean == pytest.approx(np.mean(values))
+    assert table_cell(table, 3, "targets_found", "std", "podqn") == pytest.approx(
+        np.std(values, ddof=1)
+    )
+    low = table_cell(table, 3, "targets_found", "ci_low", "podqn")
+    high = table_cell(table, 3, "targets_found", "ci_high", "podqn")
+    assert min(values) <= low < mean < high <= max(values)
+    assert table_cell(table, 3, "targets_found", "iqm", "podqn") == pytest.approx(13.5)  # (13+14)/2
+    for statistic in ("mean", "ci_low", "ci_high", "iqm"):
+        assert table_cell(table, 3, "targets_found", statistic, "dqn") == 7.5
+    assert table_cell(table, 3, "targets_found", "std", "dqn") == 0.0
+
+
+def test_iqm_trims_a_quarter_from_each_end() -> None:
+    stats = report.cell_statistics([1, 2, 3, 4, 5, 6, 7, 100])
+    assert stats["iqm"] == pytest.approx(4.5)  # mean of 3, 4, 5, 6
+    assert stats["mean"] == pytest.approx(16.0)
+
+
+def test_single_seed_collapses_ci_and_leaves_std_empty(tmp_path: Path) -> None:
+    make_run(tmp_path, "vdn", 5, 0, final_targets=9.25)
+    result = build_report(tmp_path, algos=["vdn"], n_uavs=[5])
+    table = pd.read_csv(tmp_path / "table4.csv")
+    for statistic in ("mean", "ci_low", "ci_high", "iqm"):
+        assert table_cell(table, 5, "targets_found", statistic, "vdn") == 9.25
+    assert np.isnan(table_cell(table, 5, "targets_found", "std", "vdn"))
+    assert "9.25 ± n/a [9.25, 9.25]" in result.markdown
+
+
+def test_bootstrap_is_reproducible() -> None:
+    values = np.array([3.0, 9.0, 4.0, 11.0, 6.0])
+    assert report.bootstrap_mean_ci(values) == report.bootstrap_mean_ci(values)
+
+
+def test_missing_and_partial_runs_are_reported_by_name(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    for algo in ("dqn", "podqn"):
+        for seed in (0, 1):
+            make_run(tmp_path, algo, 3, seed)
+    make_run(tmp_path, "podqn", 3, 2, status=None)  # interrupted: no summary.json
+    make_run(tmp_path, "dqn", 3, 2, status="running")
+    (tmp_path / "qmix" / "n3" / "seed0").mkdir(parents=True)  # created, nothing written
+    build_report(tmp_path, n_uavs=[3])
+    err = capsys.readouterr().err
+    listed = (tmp_path / "missing.txt").read_text()
+    for name in (
+        "podqn/n3/seed2",
+        "dqn/n3/seed2",
+        "qmix/n3/seed0",
+        "vdn/n3/seed1",
+        "random/n3/seed0",
+    ):
+        assert name in err
+        assert name in listed
+    assert "partial  podqn/n3/seed2  no summary.json" in listed
+    assert "missing  vdn/n3/seed1  no run folder" in listed
+    assert listed.startswith("# 17 of 21 expected runs not finished")
+    results = pd.read_csv(tmp_path / "results.csv")
+    assert len(results) == 4
+    table = pd.read_csv(tmp_path / "table4.csv")
+    assert table_cell(table, 3, "targets_found", "n_seeds", "podqn") == 2
+    assert table_cell(table, 3, "targets_found", "n_seeds", "vdn") == 0
+    assert np.isnan(table_cell(table, 3, "targets_found", "mean", "vdn"))
+    assert "| VDN | — | 8.5 |" in (tmp_path / "table4.md").read_text()
+
+
+@pytest.mark.parametrize(
+    ("damage", "problem"),
+    [
+        (lambda d: (d / "summary.json").write_text("{not json"), "not valid JSON"),
+        (lambda d: _edit_summary(d, lambda s: s.pop("final")), "lacks required key 'final'"),
+        (lambda d: _edit_summary(d, lambda s: s["best"].pop("success_rate")), "best.success_rate"),
+        (
+            lambda d: _edit_summary(d, lambda s: s["final"].update(targets_found=float("nan"))),
+            "nan",
+        ),
+        (lambda d: _edit_summary(d, lambda s: s.update(n_uavs="4")), "'n_uavs' is '4'"),
+        (lambda d: _edit_summary(d, lambda s: s["versions"].pop("torchrl")), "versions.torchrl"),
+        (lambda d: _edit_summary(d, lambda s: s.update(seed=7)), "describes run qmix/n4/seed7"),
+        (lambda d: (d / "eval.csv").unlink(), "eval.csv is missing"),
+        (lambda d: _drop_eval_column(d, "episode_reward"), "lacks column(s) episode_reward"),
+        (lambda d: (d / "eval.csv").write_text("frames,episodes\n"), "lacks column(s)"),
+        (lambda d: (d / "eval.csv").write_text(""), "cannot be parsed"),
+        (lambda d: _corrupt_eval_value(d, "targets_found", "oops"), "row 3, column targets_found"),
+    ],
+)
+def test_corrupt_run_folder_raises_naming_the_folder(tmp_path: Path, damage, problem: str) -> None:
+    run_dir = make_run(tmp_path, "qmix", 4, 1)
+    damage(run_dir)
+    with pytest.raises(CorruptRunError, match="corrupt run folder") as caught:
+        build_report(tmp_path)
+    assert caught.value.run_dir == run_dir
+    assert str(run_dir) in str(caught.value)
+    assert problem in str(caught.value)
+
+
+def _edit_summary(run_dir: Path, edit) -> None:
+    summary = json.loads((run_dir / "summary.json").read_text())
+    edit(summary)
+    (run_dir / "summary.json").write_text(json.dumps(summary))
+
+
+def _corrupt_eval_value(run_dir: Path, column: str, value: str) -> None:
+    curve = pd.read_csv(run_dir / "eval.csv").astype({column: object})
+    curve.loc[2, column] = value
+    curve.to_csv(run_dir / "eval.csv", index=False)
+
+
+def _drop_eval_column(run_dir: Path, column: str) -> None:
+    curve = pd.read_csv(run_dir / "eval.csv").drop(columns=[column])
+    curve.to_csv(run_dir / "eval.csv", index=False)
+
+
+def test_cli_exits_2_on_a_corrupt_folder(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    run_dir = make_run(tmp_path, "random", 3, 0)
+    (run_dir / "summary.json").write_text("[]")
+    assert main([str(tmp_path)]) == 2
+    assert f"error: corrupt run folder {run_dir}" in capsys.readouterr().err
+
+
+def test_cli_prints_the_markdown_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    make_run(tmp_path, "podqn", 4, 0, final_targets=14.0)
+    out = tmp_path / "report"
+    assert main([str(tmp_path), "--out", str(out), "--algos", "podqn", "--n-uavs", "4"]) == 0
+    stdout = capsys.readouterr().out
+    assert "### 4 UAVs" in stdout
+    assert "| PODQN | **14.00 ± n/a [14.00, 14.00]** | 14.9 |" in stdout
+    assert {p.name for p in out.iterdir()} == {
+        "results.csv",
+        "table4.csv",
+        "table4.md",
+        "fig9.png",
+        "fig10.png",
+        "missing.txt",
+    }
+
+
+def test_figures_are_written_with_the_expected_size(full_report: Path) -> None:
+    for name, (width_in, height_in) in (
+        ("fig9.png", plots.FIG9_SIZE_IN),
+        ("fig10.png", plots.FIG10_SIZE_IN),
+    ):
+        path = full_report / name
+        assert path.stat().st_size > 50_000
+        assert png_size(path) == (round(width_in * plots.DPI), round(height_in * plots.DPI))
+
+
+def test_rerunning_overwrites_cleanly(tmp_path: Path) -> None:
+    make_run(tmp_path, "podqn", 3, 0, final_targets=10.0)
+    make_run(tmp_path, "podqn", 3, 1, final_targets=12.0)
+    build_report(tmp_path, algos=["podqn"], n_uavs=[3])
+    first = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
+    build_report(tmp_path, algos=["podqn"], n_uavs=[3])
+    assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == first
+    make_run(tmp_path, "podqn", 3, 1, final_targets=14.0)
+    build_report(tmp_path, algos=["podqn"], n_uavs=[3])
+    table = pd.read_csv(tmp_path / "table4.csv")
+    assert table_cell(table, 3, "targets_found", "mean", "podqn") == pytest.approx(12.0)
+    assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_curves_align_on_shared_frames_without_extrapolating() -> None:
+    a = learning_curve(10.0, 0, frames=(0, 1000, 2000, 3000))
+    b = learning_curve(12.0, 1, frames=(0, 1500, 2500))
+    band = plots.aggregate_curves([a, b], "targets_found")
+    assert band is not None
+    assert band.frames.tolist() == [0, 1000, 1500, 2000, 2500]
+    expected = (np.interp(1500, a["frames"], a["targets_found"]) + b["targets_found"].iloc[1]) / 2
+    assert band.mean[2] == pytest.approx(expected)
+    assert band.band == "minmax"
+    assert (band.low <= band.mean).all() and (band.mean <= band.high).all()
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.lists(st.floats(-2000, 2000, allow_nan=False), min_size=1, max_size=12))
+def test_cell_statistics_stay_within_the_data(values: list[float]) -> None:
+    cell = report.cell_statistics(values)
+    low, high = min(values), max(values)
+    tolerance = 1e-9 * (1 + abs(low) + abs(high))
+    assert low - tolerance <= cell["ci_low"] <= cell["ci_high"] <= high + tolerance
+    assert low - tolerance <= cell["iqm"] <= high + tolerance
+    assert cell["n_seeds"] == len(values)
