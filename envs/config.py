@@ -88,7 +88,7 @@ class EnvConfig:
         """Raise ConfigError naming the first bad field and the allowed values."""
         if not isinstance(self.n_uavs, int) or isinstance(self.n_uavs, bool) or self.n_uavs < 1:
             raise ConfigError(f"n_uavs must be an integer >= 1, got {self.n_uavs!r}")
-        if not isinstance(self.t_limit, int) or self.t_limit < 1:
+        if not isinstance(self.t_limit, int) or isinstance(self.t_limit, bool) or self.t_limit < 1:
             raise ConfigError(f"t_limit must be an integer >= 1, got {self.t_limit!r}")
         for name in ("width", "height", "speed", "sensor_range", "d_min", "collision_distance"):
             _require(name, getattr(self, name), strictly_positive=True)
@@ -106,12 +106,25 @@ class EnvConfig:
             rows = math.ceil(self.n_uavs / CORNER_COLUMNS)
             max_x = CORNER_MARGIN + CORNER_SPACING * (min(self.n_uavs, CORNER_COLUMNS) - 1)
             max_y = CORNER_MARGIN + CORNER_SPACING * (rows - 1)
-            if max_x > self.width or max_y > self.height:
+            # Strictly inside the map: on 50 x 50 the 13th row would sit on the top edge.
+            if max_x >= self.width or max_y >= self.height:
                 capacity = _corner_capacity(self.width, self.height)
                 raise ConfigError(
                     f"spawn='corner' fits at most {capacity} UAVs on a {self.width} x "
                     f"{self.height} map, got n_uavs={self.n_uavs}; use spawn='random' or "
                     "spawn='edge', or a larger map"
+                )
+        if self.spawn == "random":
+            # Necessary condition: disks of radius rho0/2 around the UAVs are disjoint and lie
+            # in the map grown by rho0/2, so their total area cannot exceed that rectangle's.
+            # Catches hopeless cases at once instead of after every rejection-sampling try.
+            radius = self.rho0 / 2
+            grown = (self.width + 2 * radius) * (self.height + 2 * radius)
+            if self.n_uavs * math.pi * radius**2 > grown:
+                raise ConfigError(
+                    f"spawn='random' cannot place n_uavs={self.n_uavs} UAVs at pairwise "
+                    f"distance > rho0={self.rho0} on a {self.width} x {self.height} map (not "
+                    "enough room); use fewer UAVs, a smaller rho0 or a larger map"
                 )
 
     def load_targets(self) -> tuple[torch.Tensor, torch.Tensor]:
@@ -148,9 +161,13 @@ def _require(name: str, value, *, strictly_positive: bool) -> None:
 
 
 def _corner_capacity(width: float, height: float) -> int:
-    columns = min(CORNER_COLUMNS, int((width - CORNER_MARGIN) // CORNER_SPACING) + 1)
-    rows = int((height - CORNER_MARGIN) // CORNER_SPACING) + 1
-    return max(columns, 0) * max(rows, 0)
+    # Grid lines MARGIN + SPACING * k strictly below the map size. The layout always wraps
+    # after CORNER_COLUMNS, so a map narrower than that only ever fits its first row.
+    columns = math.ceil((width - CORNER_MARGIN) / CORNER_SPACING)
+    rows = math.ceil((height - CORNER_MARGIN) / CORNER_SPACING)
+    if columns <= 0 or rows <= 0:
+        return 0
+    return columns if columns < CORNER_COLUMNS else CORNER_COLUMNS * rows
 
 
 _TRUE = {"true", "1", "yes"}
