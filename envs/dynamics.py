@@ -205,10 +205,22 @@ def clip_to_map(points: torch.Tensor, config: EnvConfig) -> torch.Tensor:
 
 
 def readings(
-    positions: torch.Tensor, yaw: torch.Tensor, targets: torch.Tensor, config: EnvConfig
+    positions: torch.Tensor,
+    yaw: torch.Tensor,
+    targets: torch.Tensor,
+    config: EnvConfig,
+    in_range: torch.Tensor | None = None,
 ) -> torch.Tensor:
-    """Each UAV's sensor reading [x/w, y/h, cos psi, sin psi, c/m] `[B, n, 5]`."""
-    count = targets_in_range(positions, targets, config).to(positions.dtype)
+    """Each UAV's sensor reading [x/w, y/h, cos psi, sin psi, c/m] `[B, n, 5]`.
+
+    `in_range` `[B, n, m]` is `score_step`'s detection mask for these positions; passing it
+    avoids computing every UAV-target distance twice per step.
+    """
+    if in_range is None:
+        count = targets_in_range(positions, targets, config)
+    else:
+        count = in_range.sum(dim=-1)
+    count = count.to(positions.dtype)
     return torch.stack(
         (
             positions[..., 0] / config.width,
@@ -240,10 +252,11 @@ def observe(
     found: torch.Tensor,
     config: EnvConfig,
     order: torch.Tensor,
+    in_range: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-UAV observations `[B, n, obs_dim]` and the global state `[B, 4n + 3m]` (Eq. 4)."""
     batch, n = yaw.shape
-    own = readings(positions, yaw, targets, config)
+    own = readings(positions, yaw, targets, config, in_range)
     if config.obs == "local":
         obs = own
     else:

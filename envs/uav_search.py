@@ -114,7 +114,9 @@ class UAVSearchEnv(EnvBase):
 
     # -- seeding -----------------------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
-        self._generator.manual_seed(int(seed) if seed is not None else 0)
+        if seed is None:  # a fresh seed, as torch.Generator.seed() would pick
+            seed = int(torch.empty((), dtype=torch.int64).random_().item())
+        self._generator.manual_seed(int(seed))
 
     # -- world state -------------------------------------------------------------------
     def _fresh_world(self, batch: int | None = None) -> dict[str, torch.Tensor]:
@@ -135,7 +137,7 @@ class UAVSearchEnv(EnvBase):
             "episode_reward": torch.zeros(batch, device=self.device),
         }
 
-    def set_state(self, **tensors: torch.Tensor) -> TensorDictBase:
+    def set_world(self, **tensors: torch.Tensor) -> TensorDictBase:
         """Overwrite parts of the world (e.g. positions=[B, n, 2]) and return the observation.
 
         For tests and scripted scenarios; keys are those of `WORLD_KEYS`.
@@ -185,13 +187,18 @@ class UAVSearchEnv(EnvBase):
         )
         terminated = outcome.found.all(dim=-1)
         truncated = (world["t"] >= cfg.t_limit) & ~terminated
-        out = self._observation(done=terminated | truncated, terminated=terminated)
+        out = self._observation(
+            done=terminated | truncated, terminated=terminated, in_range=outcome.in_range
+        )
         out.set(("agents", "reward"), outcome.agent_reward.unsqueeze(-1))
         out.set("reward", team_reward.unsqueeze(-1))
         return out
 
     def _observation(
-        self, done: torch.Tensor, terminated: torch.Tensor | None = None
+        self,
+        done: torch.Tensor,
+        terminated: torch.Tensor | None = None,
+        in_range: torch.Tensor | None = None,
     ) -> TensorDictBase:
         world, B, n = self.world, self.batch_size[0], self.n_uavs
         obs, state = dynamics.observe(

@@ -38,7 +38,7 @@ def make_env(tmp_path, targets=((True, 25.0, 25.0),), **kwargs):
 
 def place(env, positions, yaw, **extra):
     """Overwrite the UAVs (one batch row, broadcast) and return the observation."""
-    return env.set_state(
+    return env.set_world(
         positions=torch.tensor(positions, dtype=torch.float32),
         yaw=torch.tensor(yaw, dtype=torch.float32),
         **extra,
@@ -368,7 +368,7 @@ def test_out_of_bounds_penalty_every_step_and_no_clamping(tmp_path):
     for _ in range(2):
         rewards.append(agent_rewards(step(env, [0])).item())
     close(env.world["positions"][0], [[-1.5, 10.0]])  # not clamped
-    env.set_state(yaw=torch.tensor([0.0]))
+    env.set_world(yaw=torch.tensor([0.0]))
     for _ in range(2):
         rewards.append(agent_rewards(step(env, [0])).item())
     close(env.world["positions"][0], [[0.5, 10.0]])  # came back in
@@ -483,7 +483,7 @@ def test_partial_reset_changes_only_masked_rows(tmp_path):
         assert torch.equal(td["agents", "observation"][row], out["agents", "observation"][row])
         assert torch.equal(td["state"][row], out["state"][row])
     # Every row of the returned observation is the observation of the world now.
-    current = env.set_state()
+    current = env.set_world()
     assert torch.equal(td["agents", "observation"], current["agents", "observation"])
     assert torch.equal(td["state"], current["state"])
     assert env.world["t"][1].item() == 0
@@ -508,7 +508,7 @@ def test_partial_reset_corner_row_is_back_at_the_corner_layout():
 
 def test_step_and_maybe_reset_resets_only_finished_rows(tmp_path):
     env = make_env(tmp_path, targets=((True, 25.0, 25.0),), num_envs=2, n_uavs=1)
-    td = env.set_state(
+    td = env.set_world(
         positions=torch.tensor([[[19.0, 25.0]], [[5.0, 5.0]]]), yaw=torch.tensor([[0.0], [0.0]])
     )
     td["agents", "action"] = torch.zeros(2, 1, dtype=torch.int64)
@@ -809,12 +809,12 @@ def test_every_batch_row_matches_a_single_env_from_the_same_state():
     positions[3] = torch.tensor([[1, 48], [2.5, 48], [4, 48], [5.5, 48], [7, 48], [8.5, 48.0]])
     yaw = batched.world["yaw"].clone()
     yaw[3] = torch.tensor([0.0, math.pi, 0.0, math.pi, 0.0, math.pi])
-    batched.set_state(positions=positions, yaw=yaw)
+    batched.set_world(positions=positions, yaw=yaw)
     start = {k: v.clone() for k, v in batched.world.items()}
     singles = []
     for b in range(B):
         env = UAVSearchEnv(num_envs=1, seed=1000 + b, **config)
-        env.set_state(**{k: v[b : b + 1] for k, v in start.items()})
+        env.set_world(**{k: v[b : b + 1] for k, v in start.items()})
         singles.append(env)
     gen = torch.Generator().manual_seed(4)
     interactions = 0

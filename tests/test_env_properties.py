@@ -99,7 +99,7 @@ def run(env, actions, start=None):
     """
     td = env.reset()
     if start is not None:
-        td = env.set_state(positions=torch.tensor(start[0]), yaw=torch.tensor(start[1]))
+        td = env.set_world(positions=torch.tensor(start[0]), yaw=torch.tensor(start[1]))
     was_reset = torch.ones(env.batch_size[0], dtype=torch.bool)
     previous = None
     for action in actions:
@@ -345,7 +345,7 @@ def arbitrary_worlds(draw):
 def test_no_nan_or_inf_from_any_start_and_actions(target_dir, world):
     num_envs, config, targets, actions, seed, (positions, yaw) = world
     env = build(target_dir, num_envs, config, targets, seed)
-    td = env.set_state(positions=torch.tensor(positions), yaw=torch.tensor(yaw))
+    td = env.set_world(positions=torch.tensor(positions), yaw=torch.tensor(yaw))
     for action in actions:
         td["agents", "action"] = action
         full, td = env.step_and_maybe_reset(td)

@@ -91,7 +91,7 @@ def _scenario(tmp_path, **kwargs):
     """n = 3 UAVs and m = 2 targets in a hand-made world (UAV 2 sits outside the map)."""
     path = _write_targets(tmp_path / "t.csv", [("true", 40.0, 40.0), ("true", 5.0, 35.0)])
     env = UAVSearchEnv(n_uavs=3, targets_file=path, width=50.0, height=40.0, **kwargs)
-    td = env.set_state(
+    td = env.set_world(
         positions=torch.tensor([[[10.0, 20.0], [35.0, 34.0], [-5.0, 8.0]]]),
         yaw=torch.tensor([[0.0, math.pi / 2, -math.pi / 3]]),
         targets=torch.tensor([[[40.0, 38.0], [5.0, 30.0]]]),
