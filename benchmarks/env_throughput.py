@@ -326,7 +326,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
         torch.set_num_threads(args.threads)
     num_envs_grid = args.num_envs or (QUICK_NUM_ENVS if args.quick else NUM_ENVS)
     n_uavs_grid = args.n_uavs or (QUICK_N_UAVS if args.quick else N_UAVS)
-    min_time = args.min_time if args.min_time is not None else (0.05 if args.quick else 1.0)
+    min_time = args.min_time if args.min_time is not None else (0.05 if args.quick else 1.5)
     min_steps = args.min_steps if args.min_steps is not None else (2 if args.quick else 3)
 
     print(

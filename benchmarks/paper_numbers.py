@@ -10,33 +10,19 @@ from __future__ import annotations
 from types import MappingProxyType
 from typing import Final
 
+from algos.registry import ALGORITHMS
+from algos.registry import DISPLAY_NAMES as REGISTRY_DISPLAY_NAMES
+
 COMPARABILITY_NOTE: Final[str] = (
     "Only targets found is comparable with the paper: its reward scale depends on base "
     "reward magnitudes the paper does not give (SPEC §5)."
 )
 
-ALGOS: Final[tuple[str, ...]] = (
-    "random",
-    "dqn",
-    "double_dqn",
-    "dueling_dqn",
-    "vdn",
-    "qmix",
-    "podqn",
-)
+ALGOS: Final[tuple[str, ...]] = tuple(ALGORITHMS)
 """Algorithm ids in the paper's column order."""
 
-DISPLAY_NAMES: Final = MappingProxyType(
-    {
-        "random": "Random",
-        "dqn": "DQN",
-        "double_dqn": "Double DQN",
-        "dueling_dqn": "Dueling DQN",
-        "vdn": "VDN",
-        "qmix": "QMIX",
-        "podqn": "PODQN",
-    }
-)
+DISPLAY_NAMES: Final = MappingProxyType(dict(REGISTRY_DISPLAY_NAMES))
+"""Column titles, from the algorithm registry."""
 
 N_UAVS: Final[tuple[int, ...]] = (3, 4, 5)
 """UAV counts of the paper's three scenarios."""

@@ -26,12 +26,8 @@ A corrupt run folder raises `CorruptRunError`; the CLI prints it and exits 2.
 from __future__ import annotations
 
 import argparse
-import json
 import math
-import os
-import re
 import sys
-import tempfile
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -41,25 +37,24 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from algos.run_folder import METRICS, atomic_write_bytes
 from benchmarks.paper_numbers import ALGOS, COMPARABILITY_NOTE, N_UAVS, display_name, paper_value
+from benchmarks.sweep_runs import (
+    REQUIRED_VERSIONS,
+    FinishedRun,
+    PartialRun,
+    ReportError,
+    RunKey,
+    discover_runs,
+)
 
-METRICS = ("targets_found", "episode_reward", "success_rate", "episode_length")
 STATISTICS = ("mean", "std", "ci_low", "ci_high", "iqm", "n_seeds", "paper")
-EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
 CONFIDENCE_LEVEL = 0.95
 BOOTSTRAP_RESAMPLES = 10_000
 BOOTSTRAP_SEED = 74  # fixed, so a report is reproducible bit for bit
-REQUIRED_VERSIONS = ("torch", "torchrl", "tensordict")
 OPTIONAL_VERSIONS = ("python", "uav_search_bench")
-_NUMBER = (int, float)
 IDENTITY_FIELDS = ("algo", "n_uavs", "seed", "budget")
 PROGRESS_FIELDS = ("frames", "episodes", "updates", "wall_time_s", "device")
-SUMMARY_FIELDS: dict[str, type | tuple[type, ...]] = {
-    **dict.fromkeys(("status", "algo", "budget", "device"), str),
-    **dict.fromkeys(("n_uavs", "seed"), int),
-    **dict.fromkeys(("frames", "episodes", "updates", "wall_time_s"), _NUMBER),
-    **dict.fromkeys(("final", "best", "versions"), dict),
-}
 OUTPUT_FILES = ("results.csv", "table4.csv", "table4.md", "fig9.png", "fig10.png", "missing.txt")
 RESULT_COLUMNS = (
     *IDENTITY_FIELDS,
@@ -67,135 +62,6 @@ RESULT_COLUMNS = (
     *PROGRESS_FIELDS,
     *(f"{v}_version" for v in (*REQUIRED_VERSIONS, *OPTIONAL_VERSIONS)),
 )
-
-
-class ReportError(Exception):
-    """The report cannot be built; the message says why."""
-
-
-class CorruptRunError(ReportError):
-    """A run folder whose files cannot be read or lack required fields."""
-
-    def __init__(self, run_dir: Path, problem: str) -> None:
-        super().__init__(f"corrupt run folder {run_dir}: {problem}")
-        self.run_dir = run_dir
-        self.problem = problem
-
-
-@dataclass(frozen=True, order=True)
-class RunKey:
-    """One cell of the sweep grid."""
-
-    algo: str
-    n_uavs: int
-    seed: int
-
-    @property
-    def name(self) -> str:
-        """The run's folder, relative to the sweep folder."""
-        return f"{self.algo}/n{self.n_uavs}/seed{self.seed}"
-
-
-@dataclass(frozen=True)
-class FinishedRun:
-    """A run whose summary.json says finished: its summary and evaluation curve."""
-
-    key: RunKey
-    path: Path
-    summary: dict[str, Any]
-    curve: pd.DataFrame
-
-
-@dataclass(frozen=True)
-class PartialRun:
-    """A run folder that exists but is not finished (interrupted or still running)."""
-
-    key: RunKey
-    path: Path
-    reason: str
-
-
-def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun]:
-    """Every `<algo>/n<k>/seed<s>` folder under `sweep_dir`, loaded; other entries are ignored."""
-    if not sweep_dir.is_dir():
-        raise ReportError(f"sweep folder {sweep_dir} does not exist or is not a folder")
-    runs: list[FinishedRun | PartialRun] = []
-    for algo_dir in sorted(p for p in sweep_dir.iterdir() if p.is_dir()):
-        for n_dir in sorted(p for p in algo_dir.iterdir() if re.fullmatch(r"n\d+", p.name)):
-            for seed_dir in sorted(n_dir.iterdir()):
-                if seed_dir.is_dir() and re.fullmatch(r"seed\d+", seed_dir.name):
-                    key = RunKey(algo_dir.name, int(n_dir.name[1:]), int(seed_dir.name[4:]))
-                    runs.append(load_run(seed_dir, key))
-    return runs
-
-
-def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun:
-    """Load one run folder; raise `CorruptRunError` if it is unreadable or inconsistent."""
-    summary_path = run_dir / "summary.json"
-    if not summary_path.is_file():
-        started = (run_dir / "eval.csv").is_file() or (run_dir / "checkpoint.pt").is_file()
-        reason = "no summary.json (interrupted?)" if started else "no outputs yet"
-        return PartialRun(key, run_dir, reason)
-    try:
-        summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as error:
-        raise CorruptRunError(run_dir, f"summary.json is not valid JSON ({error})") from error
-    if not isinstance(summary, dict):
-        raise CorruptRunError(run_dir, "summary.json is not a JSON object")
-    if summary.get("status") != "finished":
-        return PartialRun(key, run_dir, f"summary.json status is {summary.get('status')!r}")
-    _validate_summary(run_dir, key, summary)
-    return FinishedRun(key, run_dir, summary, read_eval_curve(run_dir))
-
-
-def _is_a(value: object, kind: type | tuple[type, ...]) -> bool:
-    """isinstance, except that a bool is not a number."""
-    return isinstance(value, kind) and not isinstance(value, bool)
-
-
-def _validate_summary(run_dir: Path, key: RunKey, summary: dict[str, Any]) -> None:
-    """Check keys, types and that the summary describes the folder it sits in."""
-    for field, kind in SUMMARY_FIELDS.items():
-        if field not in summary:
-            raise CorruptRunError(run_dir, f"summary.json lacks required key {field!r}")
-        if not _is_a(summary[field], kind):
-            raise CorruptRunError(run_dir, f"summary.json {field!r} is {summary[field]!r}")
-    for group in ("final", "best"):
-        for metric in METRICS:
-            value = summary[group].get(metric)
-            if not _is_a(value, _NUMBER) or not math.isfinite(value):
-                raise CorruptRunError(run_dir, f"summary.json {group}.{metric} is {value!r}")
-    for package in REQUIRED_VERSIONS:
-        if not isinstance(summary["versions"].get(package), str):
-            raise CorruptRunError(run_dir, f"summary.json versions.{package} is missing")
-    found = RunKey(summary["algo"], summary["n_uavs"], summary["seed"])
-    if found != key:
-        raise CorruptRunError(run_dir, f"summary.json describes run {found.name}, not {key.name}")
-
-
-def read_eval_curve(run_dir: Path) -> pd.DataFrame:
-    """eval.csv as a numeric frame sorted by frames (a re-evaluated frame keeps its last row)."""
-    path = run_dir / "eval.csv"
-    if not path.is_file():
-        raise CorruptRunError(run_dir, "summary.json says finished but eval.csv is missing")
-    try:
-        curve = pd.read_csv(path)
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
-        raise CorruptRunError(run_dir, f"eval.csv cannot be parsed ({error})") from error
-    absent = [c for c in EVAL_COLUMNS if c not in curve.columns]
-    if absent:
-        raise CorruptRunError(run_dir, f"eval.csv lacks column(s) {', '.join(absent)}")
-    if curve.empty:
-        raise CorruptRunError(run_dir, "eval.csv has a header but no rows")
-    curve = curve[list(EVAL_COLUMNS)].apply(pd.to_numeric, errors="coerce")
-    bad = curve.isna()
-    if bad.to_numpy().any():
-        row, column = next((r, c) for r, c in zip(*np.nonzero(bad.to_numpy()), strict=True))
-        raise CorruptRunError(
-            run_dir, f"eval.csv data row {row + 1}, column {EVAL_COLUMNS[column]}: not a number"
-        )
-    curve = curve.drop_duplicates("frames", keep="last").sort_values("frames")
-    return curve.reset_index(drop=True)
 
 
 def results_frame(runs: Iterable[FinishedRun]) -> pd.DataFrame:
@@ -322,22 +188,6 @@ def table4_markdown(table: pd.DataFrame, algos: Sequence[str], n_uavs: Sequence[
             ]
             lines.append("| " + " | ".join(columns) + " |")
     return "\n".join(lines) + "\n"
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    """Write `data` to `path` via a temp file in the same folder and `os.replace`."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, temp_name = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(temp_name, 0o644)
-        os.replace(temp_name, path)
-    except BaseException:
-        Path(temp_name).unlink(missing_ok=True)
-        raise
 
 
 def _csv_bytes(frame: pd.DataFrame) -> bytes:

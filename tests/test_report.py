@@ -15,7 +15,8 @@ from hypothesis import strategies as st
 
 from benchmarks import plots, report
 from benchmarks.paper_numbers import ALGOS, N_UAVS, TABLE4
-from benchmarks.report import CorruptRunError, build_report, main
+from benchmarks.report import build_report, main
+from benchmarks.sweep_runs import CorruptRunError
 
 EVAL_FRAMES = tuple(range(0, 10_001, 1_000))
 

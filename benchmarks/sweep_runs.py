@@ -1,0 +1,157 @@
+"""Reading a sweep folder: every run's summary and evaluation curve, validated.
+
+The run-folder format is the trainer's (`algos.run_folder`); a folder that does not
+follow it raises `CorruptRunError` naming the folder and what is wrong.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import re
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from algos.run_folder import EVAL_COLUMNS, METRICS
+
+REQUIRED_VERSIONS = ("torch", "torchrl", "tensordict")
+_NUMBER = (int, float)
+SUMMARY_FIELDS: dict[str, type | tuple[type, ...]] = {
+    **dict.fromkeys(("status", "algo", "budget", "device"), str),
+    **dict.fromkeys(("n_uavs", "seed"), int),
+    **dict.fromkeys(("frames", "episodes", "updates", "wall_time_s"), _NUMBER),
+    **dict.fromkeys(("final", "best", "versions"), dict),
+}
+
+
+class ReportError(Exception):
+    """The report cannot be built; the message says why."""
+
+
+class CorruptRunError(ReportError):
+    """A run folder whose files cannot be read or lack required fields."""
+
+    def __init__(self, run_dir: Path, problem: str) -> None:
+        super().__init__(f"corrupt run folder {run_dir}: {problem}")
+        self.run_dir = run_dir
+        self.problem = problem
+
+
+@dataclass(frozen=True, order=True)
+class RunKey:
+    """One cell of the sweep grid."""
+
+    algo: str
+    n_uavs: int
+    seed: int
+
+    @property
+    def name(self) -> str:
+        """The run's folder, relative to the sweep folder."""
+        return f"{self.algo}/n{self.n_uavs}/seed{self.seed}"
+
+
+@dataclass(frozen=True)
+class FinishedRun:
+    """A run whose summary.json says finished: its summary and evaluation curve."""
+
+    key: RunKey
+    path: Path
+    summary: dict[str, Any]
+    curve: pd.DataFrame
+
+
+@dataclass(frozen=True)
+class PartialRun:
+    """A run folder that exists but is not finished (interrupted or still running)."""
+
+    key: RunKey
+    path: Path
+    reason: str
+
+
+def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun]:
+    """Every `<algo>/n<k>/seed<s>` folder under `sweep_dir`, loaded; other entries are ignored."""
+    if not sweep_dir.is_dir():
+        raise ReportError(f"sweep folder {sweep_dir} does not exist or is not a folder")
+    runs: list[FinishedRun | PartialRun] = []
+    for algo_dir in sorted(p for p in sweep_dir.iterdir() if p.is_dir()):
+        for n_dir in sorted(p for p in algo_dir.iterdir() if re.fullmatch(r"n\d+", p.name)):
+            for seed_dir in sorted(n_dir.iterdir()):
+                if seed_dir.is_dir() and re.fullmatch(r"seed\d+", seed_dir.name):
+                    key = RunKey(algo_dir.name, int(n_dir.name[1:]), int(seed_dir.name[4:]))
+                    runs.append(load_run(seed_dir, key))
+    return runs
+
+
+def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun:
+    """Load one run folder; raise `CorruptRunError` if it is unreadable or inconsistent."""
+    summary_path = run_dir / "summary.json"
+    if not summary_path.is_file():
+        started = (run_dir / "eval.csv").is_file() or (run_dir / "checkpoint.pt").is_file()
+        reason = "no summary.json (interrupted?)" if started else "no outputs yet"
+        return PartialRun(key, run_dir, reason)
+    try:
+        summary = json.loads(summary_path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise CorruptRunError(run_dir, f"summary.json is not valid JSON ({error})") from error
+    if not isinstance(summary, dict):
+        raise CorruptRunError(run_dir, "summary.json is not a JSON object")
+    if summary.get("status") != "finished":
+        return PartialRun(key, run_dir, f"summary.json status is {summary.get('status')!r}")
+    _validate_summary(run_dir, key, summary)
+    return FinishedRun(key, run_dir, summary, read_eval_curve(run_dir))
+
+
+def _is_a(value: object, kind: type | tuple[type, ...]) -> bool:
+    """isinstance, except that a bool is not a number."""
+    return isinstance(value, kind) and not isinstance(value, bool)
+
+
+def _validate_summary(run_dir: Path, key: RunKey, summary: dict[str, Any]) -> None:
+    """Check keys, types and that the summary describes the folder it sits in."""
+    for field, kind in SUMMARY_FIELDS.items():
+        if field not in summary:
+            raise CorruptRunError(run_dir, f"summary.json lacks required key {field!r}")
+        if not _is_a(summary[field], kind):
+            raise CorruptRunError(run_dir, f"summary.json {field!r} is {summary[field]!r}")
+    for group in ("final", "best"):
+        for metric in METRICS:
+            value = summary[group].get(metric)
+            if not _is_a(value, _NUMBER) or not math.isfinite(value):
+                raise CorruptRunError(run_dir, f"summary.json {group}.{metric} is {value!r}")
+    for package in REQUIRED_VERSIONS:
+        if not isinstance(summary["versions"].get(package), str):
+            raise CorruptRunError(run_dir, f"summary.json versions.{package} is missing")
+    found = RunKey(summary["algo"], summary["n_uavs"], summary["seed"])
+    if found != key:
+        raise CorruptRunError(run_dir, f"summary.json describes run {found.name}, not {key.name}")
+
+
+def read_eval_curve(run_dir: Path) -> pd.DataFrame:
+    """eval.csv as a numeric frame sorted by frames (a re-evaluated frame keeps its last row)."""
+    path = run_dir / "eval.csv"
+    if not path.is_file():
+        raise CorruptRunError(run_dir, "summary.json says finished but eval.csv is missing")
+    try:
+        curve = pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
+        raise CorruptRunError(run_dir, f"eval.csv cannot be parsed ({error})") from error
+    absent = [c for c in EVAL_COLUMNS if c not in curve.columns]
+    if absent:
+        raise CorruptRunError(run_dir, f"eval.csv lacks column(s) {', '.join(absent)}")
+    if curve.empty:
+        raise CorruptRunError(run_dir, "eval.csv has a header but no rows")
+    curve = curve[list(EVAL_COLUMNS)].apply(pd.to_numeric, errors="coerce")
+    bad = curve.isna()
+    if bad.to_numpy().any():
+        row, column = next((r, c) for r, c in zip(*np.nonzero(bad.to_numpy()), strict=True))
+        raise CorruptRunError(
+            run_dir, f"eval.csv data row {row + 1}, column {EVAL_COLUMNS[column]}: not a number"
+        )
+    curve = curve.drop_duplicates("frames", keep="last").sort_values("frames")
+    return curve.reset_index(drop=True)
