@@ -27,9 +27,15 @@ from typing import Any
 import torch
 
 EVAL_COLUMNS = (
-    "frames", "episodes", "updates", "wall_time_s",
-    "targets_found", "episode_reward", "success_rate", "episode_length",
-)  # fmt: skip
+    "frames",
+    "episodes",
+    "updates",
+    "wall_time_s",
+    "targets_found",
+    "episode_reward",
+    "success_rate",
+    "episode_length",
+)
 TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
 METRICS = ("targets_found", "episode_reward", "success_rate", "episode_length")
 
@@ -64,9 +70,11 @@ def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) 
 def versions() -> dict[str, str]:
     found = {"python": platform.python_version()}
     for package, key in (
-        ("torch", "torch"), ("torchrl", "torchrl"), ("tensordict", "tensordict"),
+        ("torch", "torch"),
+        ("torchrl", "torchrl"),
+        ("tensordict", "tensordict"),
         ("uav-search-bench", "uav_search_bench"),
-    ):  # fmt: skip
+    ):
         try:
             found[key] = metadata.version(package)
         except metadata.PackageNotFoundError:

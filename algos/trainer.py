@@ -188,8 +188,17 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     logger = make_logger(cfg, run.path)
 
     # -- resume ------------------------------------------------------------------------
-    state = {"batches": 0, "frames": 0, "episodes": 0, "updates": 0, "wall_time_s": 0.0,
-             "update_credit": 0.0, "eval_rows": [], "train_rows": [], "next_eval": 0}  # fmt: skip
+    state = {
+        "batches": 0,
+        "frames": 0,
+        "episodes": 0,
+        "updates": 0,
+        "wall_time_s": 0.0,
+        "update_credit": 0.0,
+        "eval_rows": [],
+        "train_rows": [],
+        "next_eval": 0,
+    }
     checkpoint = run.load_checkpoint()
     if checkpoint is not None:
         state = checkpoint["counters"]
@@ -232,8 +241,13 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     # -- loop --------------------------------------------------------------------------
     if not state["eval_rows"]:
         run_evaluation()
-    bar = tqdm(total=n_batches * frames_per_batch, initial=state["frames"], unit="frame",
-               disable=not cfg.progress, desc=f"{cfg.algo.name} n={cfg.env.n_uavs} s={cfg.seed}")  # fmt: skip
+    bar = tqdm(
+        total=n_batches * frames_per_batch,
+        initial=state["frames"],
+        unit="frame",
+        disable=not cfg.progress,
+        desc=f"{cfg.algo.name} n={cfg.env.n_uavs} s={cfg.seed}",
+    )
     checkpoint_every = budget.checkpoint_every or budget.eval_every
     next_checkpoint = state["frames"] + checkpoint_every
     batches = iter(collector) if remaining > 0 else iter(())
@@ -259,13 +273,18 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
                     state["updates"] += 1
         elapsed = time.perf_counter() - start
         state["wall_time_s"] += elapsed
-        row = {"frames": state["frames"], "updates": state["updates"],
-               "loss": sum(losses) / len(losses) if losses else float("nan"), "epsilon": epsilon,
-               "frames_per_s": frames_per_batch / max(collect_time, 1e-9),
-               "updates_per_s": len(losses) / max(elapsed - collect_time, 1e-9)}  # fmt: skip
+        row = {
+            "frames": state["frames"],
+            "updates": state["updates"],
+            "loss": sum(losses) / len(losses) if losses else float("nan"),
+            "epsilon": epsilon,
+            "frames_per_s": frames_per_batch / max(collect_time, 1e-9),
+            "updates_per_s": len(losses) / max(elapsed - collect_time, 1e-9),
+        }
         state["train_rows"].append(row)
-        logger.log({k: v for k, v in row.items() if k != "frames"}, step=state["frames"],
-                   prefix="train")  # fmt: skip
+        logger.log(
+            {k: v for k, v in row.items() if k != "frames"}, step=state["frames"], prefix="train"
+        )
         if state["frames"] >= state["next_eval"] or state["batches"] == n_batches:
             run_evaluation()
             bar.set_postfix(
