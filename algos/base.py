@@ -90,6 +90,8 @@ class Algorithm(ABC):
     team_reward: ClassVar[bool] = False
     """Learns from the team reward (mixers) rather than each UAV's own reward."""
     learns: ClassVar[bool] = True
+    double_dqn: ClassVar[bool] = False
+    """Bootstrap with the online argmax evaluated by the target net (Eq. 12)."""
     uses_state: ClassVar[bool] = False
     """Its loss reads the global "state" (QMIX's mixer); agents never do."""
 
@@ -133,7 +135,7 @@ class Algorithm(ABC):
         loss = DQNLoss(
             actor,
             delay_value=True,
-            double_dqn=getattr(self, "double_dqn", False),
+            double_dqn=self.double_dqn,
             loss_function=self.config.loss_function,
             action_space="categorical",
         )

@@ -15,7 +15,6 @@ class DQN(Algorithm):
     """Target: max_a Q_target(o', a)."""
 
     name = "dqn"
-    double_dqn = False
 
     def make_network(self):
         return mlp_qnet(self.obs_dim, self.n_actions, list(self.config.hidden_sizes))
