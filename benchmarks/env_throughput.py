@@ -26,9 +26,7 @@ from __future__ import annotations
 
 import argparse
 import cProfile
-import csv
 import io
-import os
 import pstats
 import time
 from collections.abc import Callable, Sequence
@@ -38,6 +36,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from algos.run_folder import write_csv
+from benchmarks import text_table
 from envs import EnvConfig, UAVSearchEnv, UAVSearchParallelEnv, dynamics
 
 NUM_ENVS = (1, 64, 1024, 4096)
@@ -229,7 +229,7 @@ def run_grid(
                 "raw_steps_timed": raw.steps,
             }
             rows.append(row)
-            print(format_row(row), flush=True)
+            print(text_table.row(TABLE, row), flush=True)
     return rows
 
 
@@ -248,30 +248,12 @@ TABLE = (  # (column, title, format)
 def warn_if_busy() -> None:
     """Say so when other processes compete for the CPU: every rate is then a lower bound."""
     # Checked before the run starts, so the load is not this benchmark's own.
-    load, cores = os.getloadavg()[0], os.cpu_count() or 1
+    load, cores = text_table.cpu_load()
     if load > 0.5 * cores:
         print(
             f"warning: 1-min load average {load:.1f} on {cores} cores before the run; other "
             "processes compete for the CPU, so the rates below are lower bounds"
         )
-
-
-def table_header() -> str:
-    titles = [title.rjust(len(fmt.format(0))) for _, title, fmt in TABLE]
-    return "  ".join(titles)
-
-
-def format_row(row: dict[str, float]) -> str:
-    return "  ".join(fmt.format(row[key]) for key, _, fmt in TABLE)
-
-
-def write_csv(rows: Sequence[dict[str, float]], path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    with path.open("w", newline="") as handle:
-        writer = csv.DictWriter(handle, fieldnames=CSV_COLUMNS)
-        writer.writeheader()
-        writer.writerows(rows)
-    return path
 
 
 def profile_torchrl_step(num_envs: int = 4096, n_uavs: int = 3, steps: int = 100) -> None:
@@ -335,11 +317,11 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
         "steps per measurement"
     )
     warn_if_busy()
-    print(table_header())
+    print(text_table.header(TABLE))
     started = time.perf_counter()
     rows = run_grid(num_envs_grid, n_uavs_grid, args.seed, min_time, min_steps)
-    path = write_csv(rows, args.out)
-    print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {path}")
+    write_csv(args.out, CSV_COLUMNS, rows)
+    print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
     if args.profile:
         profile_torchrl_step()
     return rows

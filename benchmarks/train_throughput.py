@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import logging
 import math
-import os
 import statistics
 import time
 import warnings
@@ -43,6 +42,7 @@ from omegaconf import OmegaConf
 from algos import trainer
 from algos.registry import ALGORITHMS, get_algorithm
 from algos.run_folder import write_csv
+from benchmarks import text_table
 from conf.schema import register_configs
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -159,25 +159,6 @@ TABLE = (  # (column, title, format)
 )
 
 
-def table_header() -> str:
-    cells = []
-    for key, title, fmt in TABLE:
-        width = len(fmt.format("" if key == "algo" else 0))
-        cells.append(title.ljust(width) if key == "algo" else title.rjust(width))
-    return "  ".join(cells)
-
-
-def format_row(row: dict[str, Any]) -> str:
-    cells = []
-    for key, _, fmt in TABLE:
-        value = row[key]
-        if isinstance(value, float) and math.isnan(value):
-            cells.append("-".rjust(len(fmt.format(0))))
-        else:
-            cells.append(fmt.format(value))
-    return "  ".join(cells)
-
-
 def parse_list(text: str) -> list[str]:
     return [item.strip() for item in text.split(",") if item.strip()]
 
@@ -210,13 +191,13 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     torch.set_num_threads(args.threads)
     logging.getLogger("torchrl").setLevel(logging.WARNING)
 
-    load, cores = os.getloadavg()[0], os.cpu_count() or 1
+    load, cores = text_table.cpu_load()
     print(
         f"training throughput on {args.threads} torch thread(s) (cpu), default budget; "
         f"median of {n_batches} batch(es) after {WARMUP_BATCHES} warm-up, and of {n_updates} "
         f"update(s) after {WARMUP_UPDATES} warm-up; 1-min load {load:.1f} on {cores} cores"
     )
-    print(table_header(), flush=True)
+    print(text_table.header(TABLE), flush=True)
     started = time.perf_counter()
     rows = []
     for name in algos:
@@ -227,7 +208,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
                 )  # e.g. the parameter-less random policy
                 row = measure_cell(name, n_uavs, args.threads, n_updates, n_batches, args.seed)
             rows.append(row)
-            print(format_row(row), flush=True)
+            print(text_table.row(TABLE, row), flush=True)
     write_csv(args.out, CSV_COLUMNS, rows)
     print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
     return rows
