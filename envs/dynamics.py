@@ -9,6 +9,7 @@ Shapes: positions `[B, n, 2]`, yaw `[B, n]`, targets `[B, m, 2]`, found `[B, m]`
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -43,28 +44,42 @@ def repulsion(positions: torch.Tensor, config: EnvConfig) -> torch.Tensor:
     """
     n = positions.shape[-2]
     offsets, distances = pairwise_offsets(positions)
-    index = torch.arange(n, device=positions.device)
-    angles = 2 * math.pi * index.to(positions.dtype) / n
-    circle = torch.stack((torch.cos(angles), torch.sin(angles)), dim=-1)
-    fallback = circle.unsqueeze(-2) - circle.unsqueeze(-3)  # [n, n, 2], nonzero off-diagonal
-    fallback = fallback / torch.linalg.vector_norm(fallback, dim=-1, keepdim=True).clamp_min(1e-12)
+    fallback = _coincident_directions(n, positions.device, positions.dtype)
     coincident = (distances == 0).unsqueeze(-1)
     directions = torch.where(
         coincident, fallback.expand_as(offsets), offsets / distances.clamp_min(1e-12).unsqueeze(-1)
     )
-    not_self = ~torch.eye(n, dtype=torch.bool, device=positions.device)
-    active = (distances <= config.rho0) & not_self
+    active = (distances <= config.rho0) & _not_self(n, positions.device)
     magnitude = config.mu * config.speed / distances.clamp_min(config.d_min)
     weights = torch.where(active, magnitude, torch.zeros_like(magnitude)).unsqueeze(-1)
     return (weights * directions).sum(dim=-2)
+
+
+# Per-step constants, built once per (n, device, dtype) instead of on every step.
+@functools.lru_cache(maxsize=64)
+def _not_self(n: int, device: torch.device) -> torch.Tensor:
+    return ~torch.eye(n, dtype=torch.bool, device=device)
+
+
+@functools.lru_cache(maxsize=64)
+def _coincident_directions(n: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    """Unit push directions `[n, n, 2]` for coincident UAVs (UAV k at angle 2*pi*k/n)."""
+    angles = 2 * math.pi * torch.arange(n, device=device).to(dtype) / n
+    circle = torch.stack((torch.cos(angles), torch.sin(angles)), dim=-1)
+    fallback = circle.unsqueeze(-2) - circle.unsqueeze(-3)  # nonzero off-diagonal
+    return fallback / torch.linalg.vector_norm(fallback, dim=-1, keepdim=True).clamp_min(1e-12)
+
+
+@functools.lru_cache(maxsize=16)
+def _yaw_deltas(device: torch.device, dtype: torch.dtype) -> torch.Tensor:
+    return torch.tensor(YAW_DELTAS, dtype=dtype, device=device)
 
 
 def move(
     positions: torch.Tensor, yaw: torch.Tensor, action: torch.Tensor, config: EnvConfig
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """One synchronous step: turn, then fly v along the new yaw plus the repulsion."""
-    deltas = torch.tensor(YAW_DELTAS, dtype=yaw.dtype, device=yaw.device)
-    new_yaw = wrap_angle(yaw + deltas[action.long()])
+    new_yaw = wrap_angle(yaw + _yaw_deltas(yaw.device, yaw.dtype)[action.long()])
     velocity = config.speed * torch.stack((torch.cos(new_yaw), torch.sin(new_yaw)), dim=-1)
     if config.apf and positions.shape[-2] > 1:
         velocity = velocity + repulsion(positions, config)
@@ -98,8 +113,9 @@ def score_step(
     outside = (x < 0) | (x > config.width) | (y < 0) | (y > config.height)
     if n > 1:
         _, distances = pairwise_offsets(positions)
-        not_self = ~torch.eye(n, dtype=torch.bool, device=positions.device)
-        colliding = ((distances < config.collision_distance) & not_self).any(dim=-1)
+        colliding = ((distances < config.collision_distance) & _not_self(n, positions.device)).any(
+            dim=-1
+        )
     else:
         colliding = torch.zeros_like(outside)
     reward = (
