@@ -32,7 +32,15 @@ from tqdm.auto import tqdm
 from algos.base import Algorithm, loss_weights_from_mask
 from algos.evaluation import evaluate
 from algos.registry import get_algorithm
-from algos.run_folder import EVAL_COLUMNS, METRICS, TRAIN_COLUMNS, RunFolder, versions, write_csv
+from algos.run_folder import (
+    EVAL_COLUMNS,
+    METRICS,
+    TRAIN_COLUMNS,
+    RunFolder,
+    atomic_write_text,
+    versions,
+    write_csv,
+)
 from algos.training_log import make_logger
 from conf.schema import TrainConfig
 from envs import UAVSearchEnv
@@ -161,7 +169,7 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     run.path.mkdir(parents=True, exist_ok=True)
-    run.config.write_text(OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+    atomic_write_text(run.config, OmegaConf.to_yaml(OmegaConf.structured(cfg)))
     budget, t_limit = cfg.budget, cfg.env.t_limit
     torch.manual_seed(cfg.seed)
 
