@@ -6,7 +6,9 @@ STAMP  := $(VENV)/.installed
 BUDGET ?= default
 SEEDS  ?= 0,1,2
 JOBS   ?= 2
-ALGOS  ?= random,dqn,double_dqn,dueling_dqn,vdn,qmix,podqn
+# The grid comes from the algorithm registry (every learner and reference policy).
+ALGOS  ?= $(shell $(PY) -m algos.registry all)
+SCENARIOS ?= search,paper,unknown
 UAVS   ?= 3,4,5
 OUT    ?= runs
 
@@ -42,10 +44,11 @@ bench-env: $(STAMP)
 bench-train: $(STAMP)
 	$(PY) -m benchmarks.train_throughput
 
-# The paper's grid as one Hydra multirun, then the tables and plots.
+# Every registry entry x scenarios x UAV counts x seeds as one Hydra multirun, then one
+# report over all scenarios. Finished cells are skipped, so a grid can be completed in parts.
 reproduce: $(STAMP)
-	$(PY) -m benchmarks.train -m algo=$(ALGOS) env.n_uavs=$(UAVS) seed=$(SEEDS) \
-	    budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
+	$(PY) -m benchmarks.train -m algo=$(ALGOS) env=$(SCENARIOS) env.n_uavs=$(UAVS) \
+	    seed=$(SEEDS) budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
 	    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
 	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)
 

@@ -9,7 +9,7 @@ every algorithm, so comparisons differ only where the algorithms do.
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar
 
 import torch
@@ -21,6 +21,15 @@ from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import DQNLoss, HardUpdate, LossModule, SoftUpdate
 
 from algos.networks import ACTION_VALUE_KEY, HIDDEN_KEY, OBS_KEY
+from conf.checks import (
+    ConfigValueError,
+    Rule,
+    check_fields,
+    one_of,
+    positive_float,
+    positive_int,
+    unit_interval,
+)
 
 ACTION_KEY = ("agents", "action")
 CHOSEN_VALUE_KEY = ("agents", "chosen_action_value")
@@ -30,10 +39,22 @@ LOSS_FUNCTIONS = ("l2", "smooth_l1", "l1")
 
 @dataclass
 class AlgoConfig:
-    """Hyperparameters of one algorithm; the paper's Table 1 values by default."""
+    """What every registry entry has: its name. Non-learning entries need nothing else."""
 
-    name: str = "podqn"
-    """Registry name: random | dqn | double_dqn | dueling_dqn | vdn | qmix | podqn."""
+    name: str = "random"
+    """Registry name (`algos.registry.ALGORITHMS`); selects the algorithm class."""
+
+    RULES: ClassVar[dict[str, Rule]] = {"name": Rule("str")}
+
+    def validate(self) -> None:
+        """Raise naming the first field whose value its rule does not allow."""
+        check_fields(self, "algo", self.RULES)
+
+
+@dataclass
+class LearnerConfig(AlgoConfig):
+    """Hyperparameters every learner shares; the paper's Table 1 values by default."""
+
     lr: float = 1e-4
     """Adam learning rate (Table 1)."""
     gamma: float = 0.99
@@ -47,44 +68,65 @@ class AlgoConfig:
     eps_init: float = 1.0
     """Initial epsilon of epsilon-greedy exploration."""
     eps_min: float = 0.05
-    """Final epsilon; the annealing length is budget.eps_anneal_frames."""
+    """Final epsilon (<= eps_init); the annealing length is budget.eps_anneal_frames."""
     target_update: str = "hard"
     """Target-network update rule: hard (copy every hard_update_interval updates) | soft."""
     tau: float = 0.05
     """Soft-update factor (Eq. 26), used when target_update=soft."""
     hard_update_interval: int = 200
     """Gradient updates between target-network copies, used when target_update=hard."""
-    hidden_sizes: list[int] = field(default_factory=lambda: [64, 64])
-    """Hidden layer widths of the feed-forward Q-networks."""
-    rnn_hidden: int = 64
-    """GRU hidden size of the recurrent agents."""
-    mixing_embed: int = 32
-    """QMIX mixing-network embedding size."""
     loss_function: str = "l2"
     """TD-error loss: l2 | smooth_l1 | l1."""
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        **AlgoConfig.RULES,
+        "lr": positive_float(),
+        "gamma": unit_interval(),
+        "grad_clip": positive_float(),
+        "batch_episodes": positive_int(),
+        "buffer_episodes": positive_int(),
+        "eps_init": unit_interval(),
+        "eps_min": unit_interval(),
+        "target_update": one_of(*TARGET_UPDATES),
+        "tau": unit_interval(open_low=True),
+        "hard_update_interval": positive_int(),
+        "loss_function": one_of(*LOSS_FUNCTIONS),
+    }
+
     def validate(self) -> None:
-        if self.target_update not in TARGET_UPDATES:
-            raise ValueError(
-                f"algo.target_update must be one of {TARGET_UPDATES}, got {self.target_update!r}"
+        super().validate()
+        if self.eps_min > self.eps_init:
+            raise ConfigValueError(
+                f"algo.eps_min must be <= algo.eps_init (epsilon only decreases), got "
+                f"eps_min={self.eps_min!r} > eps_init={self.eps_init!r}"
             )
-        if self.loss_function not in LOSS_FUNCTIONS:
-            raise ValueError(
-                f"algo.loss_function must be one of {LOSS_FUNCTIONS}, got {self.loss_function!r}"
-            )
-        for key in ("lr", "grad_clip", "batch_episodes", "buffer_episodes", "rnn_hidden"):
-            if getattr(self, key) <= 0:
-                raise ValueError(f"algo.{key} must be > 0, got {getattr(self, key)!r}")
-        if not 0 < self.tau <= 1:
-            raise ValueError(f"algo.tau must be in (0, 1], got {self.tau!r}")
-        if not 0 <= self.gamma <= 1:
-            raise ValueError(f"algo.gamma must be in [0, 1], got {self.gamma!r}")
+
+
+@dataclass
+class RecurrentConfig(LearnerConfig):
+    """Learners with a GRU agent (trained on whole stored episodes)."""
+
+    rnn_hidden: int = 64
+    """GRU hidden size of the recurrent agents."""
+
+    RULES: ClassVar[dict[str, Rule]] = {**LearnerConfig.RULES, "rnn_hidden": positive_int()}
 
 
 class Algorithm(ABC):
     """Base class; subclasses implement `make_network` and may override `make_loss`."""
 
     name: ClassVar[str]
+    """Registry key: the `algo=` choice, the run-folder name, the table column id."""
+    display_name: ClassVar[str]
+    """Name in tables and figure legends."""
+    colour: ClassVar[str] = "#7F7F7F"
+    """Line colour in figures (non-learning entries are drawn dashed)."""
+    line_width: ClassVar[float] = 1.7
+    """Line width in figures (the paper's proposed method is drawn thicker)."""
+    config_class: ClassVar[type[AlgoConfig]] = LearnerConfig
+    """Its typed config: an override that is not one of its fields fails, naming the key."""
+    reference: ClassVar[bool] = False
+    """A reference policy of SPEC §6 (no learning; the top of the normalised score)."""
     recurrent: ClassVar[bool] = False
     """Trains on episode slices with a GRU hidden state (else on single transitions)."""
     team_reward: ClassVar[bool] = False
@@ -96,6 +138,11 @@ class Algorithm(ABC):
     """Its loss reads the global "state" (QMIX's mixer); agents never do."""
 
     def __init__(self, config: AlgoConfig, env: EnvBase):
+        if not isinstance(config, self.config_class):
+            raise TypeError(
+                f"algo {self.name!r} takes a {self.config_class.__name__}, "
+                f"got {type(config).__name__}"
+            )
         config.validate()
         self.config = config
         self.action_spec = env.full_action_spec_unbatched

@@ -7,19 +7,35 @@ monotonic hypernetwork of the global "state" (QMIX, TorchRL's `QMixer`).
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+from typing import ClassVar
+
 from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import QMixer, VDNMixer
 from torchrl.objectives import LossModule
 from torchrl.objectives.multiagent import QMixerLoss
 
-from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY, Algorithm
+from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY, Algorithm, RecurrentConfig
 from algos.networks import ACTION_VALUE_KEY, recurrent_qnet
+from conf.checks import Rule, positive_int
 
 TEAM_VALUE_KEY = "chosen_action_value"
 
 
+@dataclass
+class QMixConfig(RecurrentConfig):
+    """QMIX: a recurrent agent plus the mixer's embedding size."""
+
+    name: str = "qmix"
+    mixing_embed: int = 32
+    """QMIX mixing-network embedding size."""
+
+    RULES: ClassVar[dict[str, Rule]] = {**RecurrentConfig.RULES, "mixing_embed": positive_int()}
+
+
 class _MixedRecurrent(Algorithm):
+    config_class = RecurrentConfig
     recurrent = True
     team_reward = True
 
@@ -62,6 +78,8 @@ class VDN(_MixedRecurrent):
     """Q_team = sum_i Q_i."""
 
     name = "vdn"
+    display_name = "VDN"
+    colour = "#CC79A7"
 
     def make_mixer(self):
         return VDNMixer(n_agents=self.n_agents, device="cpu")
@@ -71,6 +89,9 @@ class QMIX(_MixedRecurrent):
     """Q_team = monotonic mix of the Q_i, weights from hypernetworks of "state"."""
 
     name = "qmix"
+    display_name = "QMIX"
+    colour = "#0072B2"
+    config_class = QMixConfig
     uses_state = True
 
     def make_mixer(self):

@@ -10,9 +10,11 @@ own reward, with a soft target update tau = 0.05 (Eq. 26; set in conf/algo/podqn
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 from torch import nn
 
-from algos.base import Algorithm
+from algos.base import Algorithm, RecurrentConfig
 from algos.networks import Conv1dFeatures, DuelingHead, recurrent_qnet
 
 CONV_TO_LINEAR = 16  # Table 1: out_features_1
@@ -20,8 +22,21 @@ LINEAR_TO_GRU = 64  # Table 1: out_features_2
 GRU_TO_HEAD = 64  # Table 1: out_features_3
 
 
+@dataclass
+class PODQNConfig(RecurrentConfig):
+    """PODQN's settings: the shared learner ones with Eq. 26's soft target update."""
+
+    name: str = "podqn"
+    target_update: str = "soft"
+    tau: float = 0.05
+
+
 class PODQN(Algorithm):
     name = "podqn"
+    display_name = "PODQN"
+    colour = "#D55E00"
+    line_width = 2.4
+    config_class = PODQNConfig
     recurrent = True
     double_dqn = True
 

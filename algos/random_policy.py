@@ -5,7 +5,7 @@ from __future__ import annotations
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from algos.base import ACTION_KEY, Algorithm
+from algos.base import ACTION_KEY, AlgoConfig, Algorithm
 
 
 class UniformRandomActor(TensorDictModuleBase):
@@ -25,6 +25,9 @@ class UniformRandomActor(TensorDictModuleBase):
 
 class Random(Algorithm):
     name = "random"
+    display_name = "Random"
+    colour = "#000000"
+    config_class = AlgoConfig
     learns = False
 
     def make_network(self):

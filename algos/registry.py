@@ -1,6 +1,15 @@
-"""Name -> algorithm class. Drives the Hydra `algo` group, the CLI and the tests."""
+"""The algorithm registry: the only list of algorithms.
+
+The Hydra `algo` group's schemas, the CLI's allowed names, table columns and their
+order, plot styles, the Makefile and CI grids (`python -m algos.registry`) and the
+parametrised tests all read `ALGORITHMS`. Adding an algorithm is one module (its
+`Algorithm` subclass and, if it has fields of its own, its config dataclass), one line
+in `_ENTRIES` and one YAML in `conf/algo/`.
+"""
 
 from __future__ import annotations
+
+import sys
 
 from algos.base import Algorithm
 from algos.dqn import DQN, DoubleDQN, DuelingDQN
@@ -8,23 +17,29 @@ from algos.mixers import QMIX, VDN
 from algos.podqn import PODQN
 from algos.random_policy import Random
 
-ALGORITHMS: dict[str, type[Algorithm]] = {
-    cls.name: cls for cls in (Random, DQN, DoubleDQN, DuelingDQN, VDN, QMIX, PODQN)
-}
-"""In the paper's column order (Table 4)."""
+_ENTRIES: tuple[type[Algorithm], ...] = (Random, DQN, DoubleDQN, DuelingDQN, VDN, QMIX, PODQN)
 
-DISPLAY_NAMES = {
-    "random": "Random",
-    "dqn": "DQN",
-    "double_dqn": "Double DQN",
-    "dueling_dqn": "Dueling DQN",
-    "vdn": "VDN",
-    "qmix": "QMIX",
-    "podqn": "PODQN",
-}
+ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in _ENTRIES}
+"""Name -> class, in table order: the paper's seven (Table 4's columns), then references."""
+
+DISPLAY_NAMES: dict[str, str] = {name: cls.display_name for name, cls in ALGORITHMS.items()}
+LEARNERS: tuple[str, ...] = tuple(name for name, cls in ALGORITHMS.items() if cls.learns)
+REFERENCES: tuple[str, ...] = tuple(name for name, cls in ALGORITHMS.items() if cls.reference)
 
 
 def get_algorithm(name: str) -> type[Algorithm]:
     if name not in ALGORITHMS:
         raise ValueError(f"algo.name must be one of {list(ALGORITHMS)}, got {name!r}")
     return ALGORITHMS[name]
+
+
+def base_name(label: str) -> str:
+    """The registry name of a run-folder label: `dqn@algo.lr=0.001` -> `dqn`."""
+    return label.split("@", 1)[0]
+
+
+if __name__ == "__main__":
+    # `python -m algos.registry [all|learners|references]`: a comma-separated grid for make.
+    which = sys.argv[1] if len(sys.argv) > 1 else "all"
+    names = {"all": tuple(ALGORITHMS), "learners": LEARNERS, "references": REFERENCES}[which]
+    print(",".join(names))

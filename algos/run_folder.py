@@ -5,8 +5,12 @@ Layout (read by `benchmarks.report`):
     eval.csv       frames,episodes,updates,wall_time_s,targets_found,episode_reward,
                    success_rate,episode_length   (one row per evaluation, from frame 0)
     train.csv      frames,updates,loss,epsilon,frames_per_s,updates_per_s
-    summary.json   status "finished", final and best metrics, frames, wall time, versions
+    summary.json   status "finished", final and best metrics, frames, wall time, versions,
+                   the cell's config fingerprint
     checkpoint.pt  everything needed to resume bit-exactly at a batch boundary
+
+A folder belongs to the config recorded in its config.yaml: asking it for another config
+(`claim`) fails naming every differing key, unless `overwrite` moves the old folder aside.
 
 Every file is written to a temporary sibling and renamed, so a crash never leaves a
 half-written file and never loses what was already finished.
@@ -20,11 +24,15 @@ import json
 import os
 import platform
 import tempfile
+import time
 from importlib import metadata
 from pathlib import Path
 from typing import Any
 
 import torch
+from omegaconf import OmegaConf
+
+from conf.run_identity import config_differences
 
 EVAL_COLUMNS = (
     "frames",
@@ -82,6 +90,14 @@ def versions() -> dict[str, str]:
     return found
 
 
+class RunConfigMismatch(ValueError):
+    """A run folder holds a run of another config; the message lists the differences."""
+
+
+def _show(value: Any) -> str:
+    return json.dumps(value) if not isinstance(value, str) else value
+
+
 class RunFolder:
     """Paths and atomic I/O of one run."""
 
@@ -92,6 +108,40 @@ class RunFolder:
         self.train_csv = self.path / "train.csv"
         self.summary = self.path / "summary.json"
         self.checkpoint = self.path / "checkpoint.pt"
+
+    def claim(self, config: dict[str, Any], overwrite: bool = False) -> Path | None:
+        """Make this folder the home of a run of `config` (a plain nested dict).
+
+        A new or empty folder, or one whose recorded config agrees on every result key
+        (`conf.run_identity`), is fine: the caller then skips or resumes. Otherwise it
+        raises `RunConfigMismatch`, or with `overwrite` renames the old folder to
+        `<name>.replaced-<time>` and returns that path (nothing is ever deleted).
+        """
+        if not self.path.is_dir() or not any(
+            (self.path / name).exists() for name in ("config.yaml", "summary.json", "checkpoint.pt")
+        ):
+            return None
+        recorded = (
+            OmegaConf.to_container(OmegaConf.load(self.config)) if self.config.is_file() else {}
+        )
+        differences = config_differences(recorded, config)
+        if not differences:
+            return None
+        if overwrite:
+            aside = self.path.with_name(
+                f"{self.path.name}.replaced-{time.strftime('%Y%m%d-%H%M%S')}"
+            )
+            self.path.rename(aside)
+            return aside
+        listed = "\n".join(
+            f"  {key}: recorded {_show(old)}, requested {_show(new)}"
+            for key, old, new in differences
+        )
+        raise RunConfigMismatch(
+            f"run folder {self.path} holds a run of another config ({len(differences)} "
+            f"key(s) differ):\n{listed}\nUse another out_dir (or hydra.run.dir), or pass "
+            "overwrite=true to move the old folder aside (it is renamed, never deleted)."
+        )
 
     def finished_summary(self) -> dict[str, Any] | None:
         """The summary of a finished run, or None if the run has not finished."""

@@ -29,7 +29,7 @@ from torchrl.data import (
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 from tqdm.auto import tqdm
 
-from algos.base import Algorithm, loss_weights_from_mask
+from algos.base import Algorithm, LearnerConfig, loss_weights_from_mask
 from algos.evaluation import evaluate
 from algos.registry import get_algorithm
 from algos.run_folder import (
@@ -42,6 +42,7 @@ from algos.run_folder import (
     write_csv,
 )
 from algos.training_log import make_logger
+from conf.run_identity import fingerprint
 from conf.schema import TrainConfig
 from envs import UAVSearchEnv
 
@@ -134,21 +135,23 @@ def make_learner(cfg, algo: Algorithm, actor, device) -> tuple[Any, Any, Any]:
     return loss_module, target_updater, optimizer
 
 
-def buffer_snapshot(buffer: ReplayBuffer) -> dict[str, Any] | None:
+def buffer_snapshot(buffer: ReplayBuffer | None) -> dict[str, Any] | None:
     """The filled part of the buffer and its write cursor (state_dict() would save the
     whole preallocated storage: hundreds of MB for a mostly empty buffer)."""
-    if len(buffer) == 0:
+    if buffer is None or len(buffer) == 0:
         return None
     return {"data": buffer.storage[: len(buffer)].clone(), "writer": buffer.writer.state_dict()}
 
 
-def buffer_restore(buffer: ReplayBuffer, snapshot: dict[str, Any] | None) -> None:
-    if snapshot is not None:
+def buffer_restore(buffer: ReplayBuffer | None, snapshot: dict[str, Any] | None) -> None:
+    if buffer is not None and snapshot is not None:
         buffer.extend(snapshot["data"])
         buffer.writer.load_state_dict(snapshot["writer"])
 
 
 def epsilon_at(frames: int, cfg) -> float:
+    if not isinstance(cfg.algo, LearnerConfig):  # non-learning entries do not explore
+        return math.nan
     fraction = min(frames / max(cfg.budget.eps_anneal_frames, 1), 1.0)
     return cfg.algo.eps_init + fraction * (cfg.algo.eps_min - cfg.algo.eps_init)
 
@@ -158,18 +161,21 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
 
     `cfg` is the typed config object (`OmegaConf.to_object` of the Hydra config).
     """
+    cfg.validate()
+    device = resolve_device(cfg.device)
     run = RunFolder(run_path)
+    config = OmegaConf.to_container(OmegaConf.structured(cfg))
+    moved = run.claim(config, overwrite=cfg.overwrite)
+    if moved is not None:
+        print(f"[overwrite] moved the old run to {moved}")
     finished = run.finished_summary()
     if finished is not None:
         print(f"[skip] {run.path} already finished")
         return finished
-    cfg.env.validate()
-    cfg.algo.validate()
-    device = resolve_device(cfg.device)
     if cfg.threads > 0:
         torch.set_num_threads(cfg.threads)
     run.path.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(run.config, OmegaConf.to_yaml(OmegaConf.structured(cfg)))
+    atomic_write_text(run.config, OmegaConf.to_yaml(config))
     budget, t_limit = cfg.budget, cfg.env.t_limit
     torch.manual_seed(cfg.seed)
 
@@ -187,7 +193,7 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     n_batches = math.ceil(budget.total_frames / frames_per_batch)
 
     # -- replay buffer: capacity and batch counted in episodes (SPEC §3) --------------
-    buffer = make_replay_buffer(cfg, algo, device)
+    buffer = make_replay_buffer(cfg, algo, device) if algo.learns else None
 
     # -- loss, target network, optimizer ---------------------------------------------
     loss_module, target_updater, optimizer = make_learner(cfg, algo, actor, device)
@@ -306,7 +312,7 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     collector.shutdown()
     if checkpoint is None and remaining <= 0:
         save_checkpoint()
-    summary = make_summary(cfg, state, device)
+    summary = make_summary(cfg, state, device, fingerprint(config))
     run.write_summary(summary)
     logger.finish()
     return summary
@@ -328,12 +334,14 @@ def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
     return loss.item()
 
 
-def make_summary(cfg, state: dict[str, Any], device) -> dict[str, Any]:
+def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> dict[str, Any]:
     rows = state["eval_rows"]
     final = {k: rows[-1][k] for k in METRICS}
     best_row = max(rows, key=lambda r: (r["targets_found"], r["episode_reward"]))
     return {
         "status": "finished",
+        "fingerprint": cell_fingerprint,
+        "scenario": cfg.env.name,
         "algo": cfg.algo.name,
         "n_uavs": cfg.env.n_uavs,
         "seed": cfg.seed,

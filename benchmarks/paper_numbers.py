@@ -11,7 +11,6 @@ from types import MappingProxyType
 from typing import Final
 
 from algos.registry import ALGORITHMS
-from algos.registry import DISPLAY_NAMES as REGISTRY_DISPLAY_NAMES
 
 COMPARABILITY_NOTE: Final[str] = (
     "Only targets found is comparable with the paper: its reward scale depends on base "
@@ -19,42 +18,90 @@ COMPARABILITY_NOTE: Final[str] = (
 )
 
 ALGOS: Final[tuple[str, ...]] = tuple(ALGORITHMS)
-"""Algorithm ids in the paper's column order."""
-
-DISPLAY_NAMES: Final = MappingProxyType(dict(REGISTRY_DISPLAY_NAMES))
-"""Column titles, from the algorithm registry."""
+"""Every registry entry, in table order (the paper's seven first)."""
 
 N_UAVS: Final[tuple[int, ...]] = (3, 4, 5)
 """UAV counts of the paper's three scenarios."""
+
+PAPER_SCENARIO: Final[str] = "paper"
+"""The scenario whose tables show the paper's numbers beside ours."""
 
 PAPER_METRICS: Final[tuple[str, ...]] = ("targets_found", "episode_reward")
 """Metrics the paper's Table 4 reports."""
 
 
-def _row(*values: float) -> MappingProxyType[str, float]:
-    """One Table 4 row, values in `ALGOS` order."""
-    return MappingProxyType(dict(zip(ALGOS, values, strict=True)))
+def _row(**values: float) -> MappingProxyType[str, float]:
+    """One Table 4 row, keyed by registry name."""
+    return MappingProxyType(values)
 
 
 TABLE4: Final = MappingProxyType(
     {
         "targets_found": MappingProxyType(
             {
-                3: _row(7.3, 5.9, 6.00, 4.8, 8.50, 12.35, 15.0),
-                4: _row(7.85, 8.55, 10.4, 12.55, 10.9, 13.7, 14.9),
-                5: _row(13.35, 6.3, 10.4, 15.0, 14.0, 14.25, 15.0),
+                3: _row(
+                    random=7.3,
+                    dqn=5.9,
+                    double_dqn=6.00,
+                    dueling_dqn=4.8,
+                    vdn=8.50,
+                    qmix=12.35,
+                    podqn=15.0,
+                ),
+                4: _row(
+                    random=7.85,
+                    dqn=8.55,
+                    double_dqn=10.4,
+                    dueling_dqn=12.55,
+                    vdn=10.9,
+                    qmix=13.7,
+                    podqn=14.9,
+                ),
+                5: _row(
+                    random=13.35,
+                    dqn=6.3,
+                    double_dqn=10.4,
+                    dueling_dqn=15.0,
+                    vdn=14.0,
+                    qmix=14.25,
+                    podqn=15.0,
+                ),
             }
         ),
         "episode_reward": MappingProxyType(
             {
-                3: _row(-74.35, -489.5, -429.0, -1479.0, -451.0, -348.5, 1248.05),
-                4: _row(-61.2, -1336.0, -226.0, -1219.5, 27.0, -790.0, 1237.0),
-                5: _row(-56.6, -2446.0, -384.0, 1210.95, -348.0, -207.55, 1443.0),
+                3: _row(
+                    random=-74.35,
+                    dqn=-489.5,
+                    double_dqn=-429.0,
+                    dueling_dqn=-1479.0,
+                    vdn=-451.0,
+                    qmix=-348.5,
+                    podqn=1248.05,
+                ),
+                4: _row(
+                    random=-61.2,
+                    dqn=-1336.0,
+                    double_dqn=-226.0,
+                    dueling_dqn=-1219.5,
+                    vdn=27.0,
+                    qmix=-790.0,
+                    podqn=1237.0,
+                ),
+                5: _row(
+                    random=-56.6,
+                    dqn=-2446.0,
+                    double_dqn=-384.0,
+                    dueling_dqn=1210.95,
+                    vdn=-348.0,
+                    qmix=-207.55,
+                    podqn=1443.0,
+                ),
             }
         ),
     }
 )
-"""TABLE4[metric][n_uavs][algo] -> the paper's value."""
+"""TABLE4[metric][n_uavs][algo] -> the paper's value (absent for entries not in the paper)."""
 
 
 def paper_value(metric: str, n_uavs: int, algo: str) -> float | None:
@@ -62,6 +109,9 @@ def paper_value(metric: str, n_uavs: int, algo: str) -> float | None:
     return TABLE4.get(metric, {}).get(n_uavs, {}).get(algo)
 
 
-def display_name(algo: str) -> str:
-    """Human-readable algorithm name; unknown ids are shown as they are."""
-    return DISPLAY_NAMES.get(algo, algo)
+def display_name(label: str) -> str:
+    """Human-readable name of a registry entry or run label (`dqn@algo.lr=0.001`)."""
+    name, _, variant = label.partition("@")
+    cls = ALGORITHMS.get(name)
+    shown = cls.display_name if cls is not None else name
+    return f"{shown} [{variant}]" if variant else shown

@@ -8,7 +8,8 @@ with 2, and absent with 1; the figure's subtitle says which bands it shows.
 
 Figures are drawn with the object-oriented Agg API (no pyplot, no global state), so
 rendering works headless and in threads. Colours are the Okabe-Ito colour-blind-safe
-palette; Random is also dashed and PODQN drawn thicker, so lines differ without colour.
+palette, set per algorithm in the registry; non-learning entries (Random and the
+reference policies) are dashed and PODQN is drawn thicker, so lines differ without colour.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import EngFormatter
 
+from algos.registry import ALGORITHMS, base_name
 from benchmarks.paper_numbers import display_name
 from benchmarks.report import bootstrap_mean_ci
 
@@ -56,15 +58,6 @@ class LineStyle:
     zorder: int = 2
 
 
-ALGO_STYLES: Mapping[str, LineStyle] = {
-    "random": LineStyle(OKABE_ITO["black"], "--", 1.5),
-    "dqn": LineStyle(OKABE_ITO["orange"]),
-    "double_dqn": LineStyle(OKABE_ITO["sky_blue"]),
-    "dueling_dqn": LineStyle(OKABE_ITO["bluish_green"]),
-    "vdn": LineStyle(OKABE_ITO["reddish_purple"]),
-    "qmix": LineStyle(OKABE_ITO["blue"]),
-    "podqn": LineStyle(OKABE_ITO["vermillion"], "-", 2.4, 3),
-}
 N_UAVS_COLOURS = (OKABE_ITO["blue"], OKABE_ITO["orange"], OKABE_ITO["bluish_green"])
 EXTRA_COLOURS = (OKABE_ITO["grey"], OKABE_ITO["reddish_purple"], OKABE_ITO["sky_blue"])
 
@@ -173,14 +166,23 @@ def _png_bytes(figure: Figure) -> bytes:
 
 
 def _algo_style(algo: str, index: int) -> LineStyle:
-    """The algorithm's fixed style; unknown algorithms get a spare colour, dotted."""
-    return ALGO_STYLES.get(algo) or LineStyle(EXTRA_COLOURS[index % len(EXTRA_COLOURS)], ":")
+    """The registry entry's style (dashed if it does not learn); a variant label
+    (`dqn@algo.lr=...`) or an unknown entry gets a spare colour, dotted."""
+    cls = ALGORITHMS.get(algo)
+    if cls is None:
+        known = ALGORITHMS.get(base_name(algo))
+        colour = EXTRA_COLOURS[index % len(EXTRA_COLOURS)] if known is None else known.colour
+        return LineStyle(colour, ":")
+    return LineStyle(
+        cls.colour, "-" if cls.learns else "--", cls.line_width, 3 if cls.line_width > 2 else 2
+    )
 
 
 def render_fig9(
     curves: Mapping[tuple[str, int], Sequence[pd.DataFrame]],
     algos: Sequence[str],
     n_uavs: Sequence[int],
+    context: str = "",
 ) -> bytes:
     """Figure 9: rows = UAV counts, columns = targets found / episode reward, a line per algo."""
     figure = Figure(
@@ -211,6 +213,8 @@ def render_fig9(
         for s in [_algo_style(a, i)]
     ]
     title = "Training curves per algorithm (layout of the paper's Figure 9)"
+    if context:
+        title = f"{title}: {context}"
     if handles:  # the title heads the legend, so constrained layout stacks them cleanly
         figure.legend(
             handles=handles,
@@ -232,6 +236,7 @@ def render_fig9(
 def render_fig10(
     curves: Mapping[tuple[str, int], Sequence[pd.DataFrame]],
     n_uavs: Sequence[int],
+    context: str = "",
     algo: str = "podqn",
 ) -> bytes:
     """Figure 10: one algorithm (PODQN) across UAV counts, a line per UAV count."""
@@ -251,8 +256,9 @@ def render_fig10(
         _style_axes(axes, f"({chr(ord('a') + column)}) {label}", label, note)
         if len(drawn) > before:
             axes.legend(frameon=False, fontsize=10)
+    suffix = f": {context}" if context else ""
     figure.suptitle(
-        f"{display_name(algo)} across UAV counts (layout of the paper's Figure 10)",
+        f"{display_name(algo)} across UAV counts (layout of the paper's Figure 10){suffix}",
         fontsize=13,
         fontweight="bold",
     )

@@ -1,7 +1,11 @@
 """Reading a sweep folder: every run's summary and evaluation curve, validated.
 
-The run-folder format is the trainer's (`algos.run_folder`); a folder that does not
-follow it raises `CorruptRunError` naming the folder and what is wrong.
+A sweep folder (`<out_dir>/<budget>`) holds `<scenario>/<algo>/n<k>/seed<s>/` run
+folders, where the scenario and algorithm levels may carry a variant suffix
+(`dqn@algo.lr=0.001`; see `conf/run_identity.py`). The run-folder format is the
+trainer's (`algos.run_folder`); a folder that does not follow it raises
+`CorruptRunError` naming the folder and what is wrong. A metric that a run folder
+predates reads as NaN, not as corruption; `targets_found` is required.
 """
 
 from __future__ import annotations
@@ -16,12 +20,13 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from algos.registry import base_name
 from algos.run_folder import EVAL_COLUMNS, METRICS
 
 REQUIRED_VERSIONS = ("torch", "torchrl", "tensordict")
 _NUMBER = (int, float)
 SUMMARY_FIELDS: dict[str, type | tuple[type, ...]] = {
-    **dict.fromkeys(("status", "algo", "budget", "device"), str),
+    **dict.fromkeys(("status", "scenario", "algo", "budget", "device", "fingerprint"), str),
     **dict.fromkeys(("n_uavs", "seed"), int),
     **dict.fromkeys(("frames", "episodes", "updates", "wall_time_s"), _NUMBER),
     **dict.fromkeys(("final", "best", "versions"), dict),
@@ -41,10 +46,15 @@ class CorruptRunError(ReportError):
         self.problem = problem
 
 
+REQUIRED_METRICS = ("targets_found",)
+REQUIRED_COLUMNS = ("frames", *REQUIRED_METRICS)
+
+
 @dataclass(frozen=True, order=True)
 class RunKey:
-    """One cell of the sweep grid."""
+    """One run of the sweep grid: scenario and algorithm labels, UAV count, seed."""
 
+    scenario: str
     algo: str
     n_uavs: int
     seed: int
@@ -52,7 +62,12 @@ class RunKey:
     @property
     def name(self) -> str:
         """The run's folder, relative to the sweep folder."""
-        return f"{self.algo}/n{self.n_uavs}/seed{self.seed}"
+        return f"{self.scenario}/{self.algo}/n{self.n_uavs}/seed{self.seed}"
+
+    @property
+    def cell(self) -> tuple[str, str, int]:
+        """(scenario, algo, n_uavs): the runs of one cell differ only by seed."""
+        return (self.scenario, self.algo, self.n_uavs)
 
 
 @dataclass(frozen=True)
@@ -75,16 +90,25 @@ class PartialRun:
 
 
 def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun]:
-    """Every `<algo>/n<k>/seed<s>` folder under `sweep_dir`, loaded; other entries are ignored."""
+    """Every `<scenario>/<algo>/n<k>/seed<s>` folder under `sweep_dir`, loaded.
+
+    Other entries (the report's own files, `.hydra`, folders moved aside by
+    `overwrite=true` as `seed0.replaced-<time>`) are ignored.
+    """
     if not sweep_dir.is_dir():
         raise ReportError(f"sweep folder {sweep_dir} does not exist or is not a folder")
     runs: list[FinishedRun | PartialRun] = []
-    for algo_dir in sorted(p for p in sweep_dir.iterdir() if p.is_dir()):
-        for n_dir in sorted(p for p in algo_dir.iterdir() if re.fullmatch(r"n\d+", p.name)):
-            for seed_dir in sorted(n_dir.iterdir()):
-                if seed_dir.is_dir() and re.fullmatch(r"seed\d+", seed_dir.name):
-                    key = RunKey(algo_dir.name, int(n_dir.name[1:]), int(seed_dir.name[4:]))
-                    runs.append(load_run(seed_dir, key))
+    for seed_dir in sorted(sweep_dir.glob("*/*/n*/seed*")):
+        scenario, algo, n_name, seed_name = seed_dir.relative_to(sweep_dir).parts
+        if not (
+            seed_dir.is_dir()
+            and re.fullmatch(r"n\d+", n_name)
+            and re.fullmatch(r"seed\d+", seed_name)
+            and not scenario.startswith(".")
+        ):
+            continue
+        key = RunKey(scenario, algo, int(n_name[1:]), int(seed_name[4:]))
+        runs.append(load_run(seed_dir, key))
     return runs
 
 
@@ -121,15 +145,19 @@ def _validate_summary(run_dir: Path, key: RunKey, summary: dict[str, Any]) -> No
             raise CorruptRunError(run_dir, f"summary.json {field!r} is {summary[field]!r}")
     for group in ("final", "best"):
         for metric in METRICS:
-            value = summary[group].get(metric)
-            if not _is_a(value, _NUMBER) or not math.isfinite(value):
+            value = summary[group].get(metric, math.nan if metric not in REQUIRED_METRICS else None)
+            if not _is_a(value, _NUMBER) or not (
+                math.isfinite(value) or metric not in REQUIRED_METRICS
+            ):
                 raise CorruptRunError(run_dir, f"summary.json {group}.{metric} is {value!r}")
     for package in REQUIRED_VERSIONS:
         if not isinstance(summary["versions"].get(package), str):
             raise CorruptRunError(run_dir, f"summary.json versions.{package} is missing")
-    found = RunKey(summary["algo"], summary["n_uavs"], summary["seed"])
-    if found != key:
-        raise CorruptRunError(run_dir, f"summary.json describes run {found.name}, not {key.name}")
+    found = (summary["scenario"], summary["algo"], summary["n_uavs"], summary["seed"])
+    expected = (base_name(key.scenario), base_name(key.algo), key.n_uavs, key.seed)
+    if found != expected:
+        described = "{}/{}/n{}/seed{}".format(*found)
+        raise CorruptRunError(run_dir, f"summary.json describes run {described}, not {key.name}")
 
 
 def read_eval_curve(run_dir: Path) -> pd.DataFrame:
@@ -141,17 +169,21 @@ def read_eval_curve(run_dir: Path) -> pd.DataFrame:
         curve = pd.read_csv(path)
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as error:
         raise CorruptRunError(run_dir, f"eval.csv cannot be parsed ({error})") from error
-    absent = [c for c in EVAL_COLUMNS if c not in curve.columns]
+    absent = [c for c in REQUIRED_COLUMNS if c not in curve.columns]
     if absent:
         raise CorruptRunError(run_dir, f"eval.csv lacks column(s) {', '.join(absent)}")
     if curve.empty:
         raise CorruptRunError(run_dir, "eval.csv has a header but no rows")
-    curve = curve[list(EVAL_COLUMNS)].apply(pd.to_numeric, errors="coerce")
+    present = [c for c in EVAL_COLUMNS if c in curve.columns]
+    curve = curve[present].apply(pd.to_numeric, errors="coerce")
     bad = curve.isna()
     if bad.to_numpy().any():
         row, column = next((r, c) for r, c in zip(*np.nonzero(bad.to_numpy()), strict=True))
         raise CorruptRunError(
-            run_dir, f"eval.csv data row {row + 1}, column {EVAL_COLUMNS[column]}: not a number"
+            run_dir, f"eval.csv data row {row + 1}, column {present[column]}: not a number"
         )
-    curve = curve.drop_duplicates("frames", keep="last").sort_values("frames")
+    for column in EVAL_COLUMNS:  # metrics added after this run was written read as NaN
+        if column not in curve.columns:
+            curve[column] = math.nan
+    curve = curve[list(EVAL_COLUMNS)].drop_duplicates("frames", keep="last").sort_values("frames")
     return curve.reset_index(drop=True)

@@ -1,4 +1,7 @@
 # Entry config of `python -m benchmarks.train`. Types come from conf/schema.py.
+# A run's folder: <out_dir>/<budget>/<scenario>/<algo>/n<n_uavs>/seed<seed>/, where each
+# of the first three levels carries its section's other overrides as "@key=value,...",
+# so distinct configs never share a folder (conf/run_identity.py says which keys count).
 defaults:
   - train_schema
   - env: paper
@@ -9,9 +12,9 @@ defaults:
 
 hydra:
   run:
-    dir: ${out_dir}/${budget.name}/${algo.name}/n${env.n_uavs}/seed${seed}
+    dir: ${out_dir}/${budget.name}${variant:${hydra:overrides.task},budget}/${env.name}${variant:${hydra:overrides.task},env}/${algo.name}${variant:${hydra:overrides.task},algo}/n${env.n_uavs}/seed${seed}
   sweep:
-    dir: ${out_dir}/${budget.name}
-    subdir: ${algo.name}/n${env.n_uavs}/seed${seed}
+    dir: ${out_dir}
+    subdir: ${budget.name}${variant:${hydra:overrides.task},budget}/${env.name}${variant:${hydra:overrides.task},env}/${algo.name}${variant:${hydra:overrides.task},algo}/n${env.n_uavs}/seed${seed}
   job:
     chdir: false

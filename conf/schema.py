@@ -7,16 +7,26 @@ before anything runs, naming the key.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from typing import Any
+from dataclasses import dataclass
+from typing import ClassVar
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING
+from omegaconf import MISSING, OmegaConf
 
 from algos.base import AlgoConfig
+from conf.checks import (
+    Rule,
+    check_fields,
+    nonnegative_float,
+    nonnegative_int,
+    one_of,
+    positive_int,
+)
+from conf.run_identity import folder_variant
 from envs.config import EnvConfig
 
 LOGGERS = ("csv", "wandb", "tensorboard")
+WANDB_MODES = ("offline", "online")
 
 
 @dataclass
@@ -42,6 +52,21 @@ class BudgetConfig:
     checkpoint_every: int = 0
     """Frames between checkpoints; 0 = at every evaluation."""
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        "name": Rule("str"),
+        "total_frames": positive_int(),
+        "num_envs": positive_int(),
+        "eval_every": positive_int(),
+        "eval_episodes": positive_int(),
+        "eps_anneal_frames": nonnegative_int(),
+        "learning_starts": nonnegative_int(),
+        "updates_per_episode": nonnegative_float(),
+        "checkpoint_every": nonnegative_int(),
+    }
+
+    def validate(self) -> None:
+        check_fields(self, "budget", self.RULES)
+
 
 @dataclass
 class LoggerConfig:
@@ -54,20 +79,20 @@ class LoggerConfig:
     wandb_mode: str = "offline"
     """wandb mode: offline (default, no account needed) | online."""
 
+    RULES: ClassVar[dict[str, Rule]] = {
+        "name": one_of(*LOGGERS),
+        "project": Rule("str"),
+        "wandb_mode": one_of(*WANDB_MODES),
+    }
+
+    def validate(self) -> None:
+        check_fields(self, "logger", self.RULES)
+
 
 @dataclass
 class TrainConfig:
     """One cell of the benchmark: an algorithm on an env for a budget and a seed."""
 
-    defaults: list[Any] = field(
-        default_factory=lambda: [
-            "_self_",
-            {"env": "paper"},
-            {"algo": "podqn"},
-            {"budget": "default"},
-            {"logger": "csv"},
-        ]
-    )
     env: EnvConfig = MISSING
     algo: AlgoConfig = MISSING
     budget: BudgetConfig = MISSING
@@ -77,17 +102,42 @@ class TrainConfig:
     device: str = "cpu"
     """cpu | cuda | cuda:N (cuda fails clearly when absent)."""
     out_dir: str = "runs"
-    """Root of all run folders: <out_dir>/<budget>/<algo>/n<n_uavs>/seed<seed>/."""
+    """Root of all run folders: <out_dir>/<budget>/<scenario>/<algo>/n<n_uavs>/seed<seed>/."""
     threads: int = 0
     """torch intra-op threads; 0 keeps torch's default (use 1 per parallel job)."""
     progress: bool = True
     """Show a tqdm progress bar."""
+    overwrite: bool = False
+    """Replace a run folder recorded with another config: the old one is moved aside, not deleted."""
+
+    RULES: ClassVar[dict[str, Rule]] = {
+        "seed": nonnegative_int(),
+        "device": Rule("str"),
+        "out_dir": Rule("str"),
+        "threads": nonnegative_int(),
+        "progress": Rule("bool"),
+        "overwrite": Rule("bool"),
+    }
+
+    def validate(self) -> None:
+        """Every field of every section; errors name the field (e.g. budget.total_frames)."""
+        check_fields(self, "", self.RULES)
+        self.env.validate()
+        self.algo.validate()
+        self.budget.validate()
+        self.logger.validate()
 
 
 def register_configs() -> None:
+    """Schemas for every group; one `<name>_schema` per registry entry, typed by its class."""
+    from algos.registry import ALGORITHMS
+
     store = ConfigStore.instance()
     store.store(name="train_schema", node=TrainConfig)
     store.store(group="env", name="env_schema", node=EnvConfig)
-    store.store(group="algo", name="algo_schema", node=AlgoConfig)
+    for name, algo in ALGORITHMS.items():
+        store.store(group="algo", name=f"{name}_schema", node=algo.config_class(name=name))
     store.store(group="budget", name="budget_schema", node=BudgetConfig)
     store.store(group="logger", name="logger_schema", node=LoggerConfig)
+    if not OmegaConf.has_resolver("variant"):
+        OmegaConf.register_new_resolver("variant", folder_variant)

@@ -31,6 +31,8 @@ class ConfigError(ValueError):
 class EnvConfig:
     """Every parameter of the search environment, named as in SPEC §2."""
 
+    name: str = "custom"
+    """Scenario label (conf/env/<name>.yaml sets it); names folders and table rows only."""
     n_uavs: int = 3
     """Number of UAVs (the paper uses 3, 4 and 5)."""
     width: float = 50.0

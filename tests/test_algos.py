@@ -11,7 +11,7 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import HardUpdate, SoftUpdate
 from torchrl.objectives.multiagent import QMixerLoss
 
-from algos import ALGORITHMS, AlgoConfig, get_algorithm
+from algos import ALGORITHMS, get_algorithm
 from algos.networks import Conv1dFeatures, DuelingHead
 from algos.trainer import first_episodes, with_transforms
 from envs import UAVSearchEnv
@@ -21,17 +21,49 @@ ACTION_VALUE = ("agents", "action_value")
 
 def build(name: str, n_uavs: int = 3, num_envs: int = 4, **env_kwargs):
     env = UAVSearchEnv(num_envs=num_envs, n_uavs=n_uavs, seed=0, **env_kwargs)
-    cfg = AlgoConfig(name=name, target_update="soft" if name == "podqn" else "hard")
-    algo = get_algorithm(name)(cfg, env)
+    algo_cls = get_algorithm(name)
+    algo = algo_cls(algo_cls.config_class(name=name), env)
     return algo, with_transforms(env, algo)
 
 
-def test_registry_is_the_papers_seven_in_table_order():
-    assert list(ALGORITHMS) == [
+def test_registry_starts_with_the_papers_seven_in_table_order():
+    assert list(ALGORITHMS)[:7] == [
         "random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn",
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"algo\.name must be one of .*podqn"):
         get_algorithm("ppo")
+
+
+@pytest.mark.parametrize("name", list(ALGORITHMS))
+def test_every_entry_declares_what_tables_plots_and_configs_need(name):
+    cls = ALGORITHMS[name]
+    assert cls.name == name and cls.display_name
+    assert cls.colour.startswith("#") and len(cls.colour) == 7
+    config = cls.config_class(name=name)
+    config.validate()
+    assert not (cls.reference and cls.learns), "reference policies do not learn"
+
+
+def test_an_eighth_algorithm_is_one_class_away(monkeypatch):
+    """Registering an entry is enough for the Hydra group, the report and the plots."""
+    from algos import registry
+    from algos.dqn import DQN
+    from benchmarks import paper_numbers, plots
+    from tests.conftest import compose_config
+
+    class WideDQN(DQN):
+        name = "wide_dqn"
+        display_name = "Wide DQN"
+
+    monkeypatch.setitem(registry.ALGORITHMS, "wide_dqn", WideDQN)
+    from conf.schema import register_configs
+
+    register_configs()
+    cfg = compose_config("algo=wide_dqn_schema", "algo.hidden_sizes=[128,128]")
+    assert type(cfg.algo).__name__ == "FeedForwardConfig" and cfg.algo.hidden_sizes == [128, 128]
+    assert paper_numbers.display_name("wide_dqn") == "Wide DQN"
+    assert paper_numbers.paper_value("targets_found", 3, "wide_dqn") is None
+    assert plots._algo_style("wide_dqn", 0).colour == WideDQN.colour
 
 
 @pytest.mark.parametrize("name", list(ALGORITHMS))

@@ -19,6 +19,7 @@ from benchmarks.report import build_report, main
 from benchmarks.sweep_runs import CorruptRunError
 
 EVAL_FRAMES = tuple(range(0, 10_001, 1_000))
+PAPER_SEVEN = ("random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn")
 
 # SPEC §5, copied verbatim: the paper column must match this transcription.
 SPEC_TABLE4 = """
@@ -62,13 +63,15 @@ def make_run(
     curve: pd.DataFrame | None = None,
     status: str | None = "finished",
     budget: str = "smoke",
+    scenario: str = "paper",
+    fingerprint: str | None = None,
 ) -> Path:
     """Fabricate one run folder in the training side's exact layout; returns the folder.
 
     `final` in summary.json is the curve's last row; `best` is its best-targets row.
     `status=None` writes no summary.json (an interrupted run).
     """
-    run_dir = sweep / algo / f"n{n_uavs}" / f"seed{seed}"
+    run_dir = sweep / scenario / algo / f"n{n_uavs}" / f"seed{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     curve = learning_curve(final_targets, seed) if curve is None else curve
     (run_dir / "config.yaml").write_text(
@@ -93,7 +96,9 @@ def make_run(
     best = curve.loc[curve["targets_found"].idxmax()]
     summary = {
         "status": status,
-        "algo": algo,
+        "scenario": scenario.split("@")[0],
+        "fingerprint": fingerprint or f"{scenario}-{algo}-{n_uavs}",
+        "algo": algo.split("@")[0],
         "n_uavs": n_uavs,
         "seed": seed,
         "budget": budget,
@@ -124,10 +129,15 @@ def make_full_sweep(sweep: Path, seeds: Sequence[int] = (0, 1, 2)) -> None:
                 make_run(sweep, algo, n, seed, final_targets=6 + a + 0.5 * (n - 3) + 0.3 * seed)
 
 
-def table_cell(table: pd.DataFrame, n: int, metric: str, statistic: str, algo: str) -> float:
+def table_cell(
+    table: pd.DataFrame, n: int, metric: str, statistic: str, algo: str, scenario: str = "paper"
+) -> float:
     """One value of table4.csv as read back from disk."""
     row = table[
-        (table["n_uavs"] == n) & (table["metric"] == metric) & (table["statistic"] == statistic)
+        (table["scenario"] == scenario)
+        & (table["n_uavs"] == n)
+        & (table["metric"] == metric)
+        & (table["statistic"] == statistic)
     ]
     assert len(row) == 1
     return float(row[algo].iloc[0])
@@ -162,11 +172,12 @@ def test_results_csv_has_one_row_per_finished_run(full_report: Path) -> None:
 
 def test_table4_covers_every_cell_of_a_complete_grid(full_report: Path) -> None:
     table = pd.read_csv(full_report / "table4.csv")
-    assert list(table.columns) == ["n_uavs", "metric", "statistic", *ALGOS]
-    assert len(table) == len(N_UAVS) * len(report.METRICS) * len(report.STATISTICS)
-    seeds = table[table["statistic"] == "n_seeds"]
+    assert list(table.columns) == ["scenario", "n_uavs", "metric", "statistic", *ALGOS]
+    assert len(table) == len(N_UAVS) * len(report.TABLE_METRICS) * len(report.STATISTICS)
+    measured = table[table["metric"] != "normalised_score"]  # needs references: none here
+    seeds = measured[measured["statistic"] == "n_seeds"]
     assert (seeds[list(ALGOS)] == 3).all().all()
-    means = table[table["statistic"] == "mean"]
+    means = measured[measured["statistic"] == "mean"]
     assert not means[list(ALGOS)].isna().any().any()
     missing = (full_report / "missing.txt").read_text().splitlines()
     assert [line for line in missing if not line.startswith("#")] == []
@@ -176,7 +187,7 @@ def test_paper_column_matches_spec(full_report: Path) -> None:
     table = pd.read_csv(full_report / "table4.csv")
     for line in SPEC_TABLE4.strip().splitlines():
         n_text, *cells = (c.strip() for c in line.strip("|").split("|"))
-        for algo, cell in zip(ALGOS, cells, strict=True):
+        for algo, cell in zip(PAPER_SEVEN, cells, strict=True):
             targets, reward = (float(v) for v in cell.split("/"))
             n = int(n_text)
             assert TABLE4["targets_found"][n][algo] == targets
@@ -238,29 +249,30 @@ def test_missing_and_partial_runs_are_reported_by_name(
             make_run(tmp_path, algo, 3, seed)
     make_run(tmp_path, "podqn", 3, 2, status=None)  # interrupted: no summary.json
     make_run(tmp_path, "dqn", 3, 2, status="running")
-    (tmp_path / "qmix" / "n3" / "seed0").mkdir(parents=True)  # created, nothing written
+    (tmp_path / "paper" / "qmix" / "n3" / "seed0").mkdir(parents=True)  # created, nothing written
     build_report(tmp_path, n_uavs=[3])
     err = capsys.readouterr().err
     listed = (tmp_path / "missing.txt").read_text()
     for name in (
-        "podqn/n3/seed2",
-        "dqn/n3/seed2",
-        "qmix/n3/seed0",
-        "vdn/n3/seed1",
-        "random/n3/seed0",
+        "paper/podqn/n3/seed2",
+        "paper/dqn/n3/seed2",
+        "paper/qmix/n3/seed0",
+        "paper/vdn/n3/seed1",
+        "paper/random/n3/seed0",
     ):
         assert name in err
         assert name in listed
-    assert "partial  podqn/n3/seed2  no summary.json" in listed
-    assert "missing  vdn/n3/seed1  no run folder" in listed
-    assert listed.startswith("# 17 of 21 expected runs not finished")
+    assert "partial  paper/podqn/n3/seed2  no summary.json" in listed
+    assert "missing  paper/vdn/n3/seed1  no run folder" in listed
+    expected = len(ALGOS) * 3
+    assert listed.startswith(f"# {expected - 4} of {expected} expected runs not finished")
     results = pd.read_csv(tmp_path / "results.csv")
     assert len(results) == 4
     table = pd.read_csv(tmp_path / "table4.csv")
     assert table_cell(table, 3, "targets_found", "n_seeds", "podqn") == 2
     assert table_cell(table, 3, "targets_found", "n_seeds", "vdn") == 0
     assert np.isnan(table_cell(table, 3, "targets_found", "mean", "vdn"))
-    assert "| VDN | — | 8.5 |" in (tmp_path / "table4.md").read_text()
+    assert "| VDN | — | — | 8.5 |" in (tmp_path / "table4.md").read_text()
 
 
 @pytest.mark.parametrize(
@@ -268,16 +280,22 @@ def test_missing_and_partial_runs_are_reported_by_name(
     [
         (lambda d: (d / "summary.json").write_text("{not json"), "not valid JSON"),
         (lambda d: _edit_summary(d, lambda s: s.pop("final")), "lacks required key 'final'"),
-        (lambda d: _edit_summary(d, lambda s: s["best"].pop("success_rate")), "best.success_rate"),
+        (
+            lambda d: _edit_summary(d, lambda s: s["best"].pop("targets_found")),
+            "best.targets_found",
+        ),
         (
             lambda d: _edit_summary(d, lambda s: s["final"].update(targets_found=float("nan"))),
             "nan",
         ),
         (lambda d: _edit_summary(d, lambda s: s.update(n_uavs="4")), "'n_uavs' is '4'"),
         (lambda d: _edit_summary(d, lambda s: s["versions"].pop("torchrl")), "versions.torchrl"),
-        (lambda d: _edit_summary(d, lambda s: s.update(seed=7)), "describes run qmix/n4/seed7"),
+        (
+            lambda d: _edit_summary(d, lambda s: s.update(seed=7)),
+            "describes run paper/qmix/n4/seed7",
+        ),
         (lambda d: (d / "eval.csv").unlink(), "eval.csv is missing"),
-        (lambda d: _drop_eval_column(d, "episode_reward"), "lacks column(s) episode_reward"),
+        (lambda d: _drop_eval_column(d, "targets_found"), "lacks column(s) targets_found"),
         (lambda d: (d / "eval.csv").write_text("frames,episodes\n"), "lacks column(s)"),
         (lambda d: (d / "eval.csv").write_text(""), "cannot be parsed"),
         (lambda d: _corrupt_eval_value(d, "targets_found", "oops"), "row 3, column targets_found"),
@@ -324,22 +342,22 @@ def test_cli_prints_the_markdown_table(tmp_path: Path, capsys: pytest.CaptureFix
     out = tmp_path / "report"
     assert main([str(tmp_path), "--out", str(out), "--algos", "podqn", "--n-uavs", "4"]) == 0
     stdout = capsys.readouterr().out
-    assert "### 4 UAVs" in stdout
-    assert "| PODQN | **14.00 ± n/a [14.00, 14.00]** | 14.9 |" in stdout
+    assert "### paper: 4 UAVs" in stdout
+    assert "| PODQN | — | **14.00 ± n/a [14.00, 14.00]** | 14.9 |" in stdout
     assert {p.name for p in out.iterdir()} == {
         "results.csv",
         "table4.csv",
         "table4.md",
-        "fig9.png",
-        "fig10.png",
+        "fig9_paper.png",
+        "fig10_paper.png",
         "missing.txt",
     }
 
 
 def test_figures_are_written_with_the_expected_size(full_report: Path) -> None:
     for name, (width_in, height_in) in (
-        ("fig9.png", plots.FIG9_SIZE_IN),
-        ("fig10.png", plots.FIG10_SIZE_IN),
+        ("fig9_paper.png", plots.FIG9_SIZE_IN),
+        ("fig10_paper.png", plots.FIG10_SIZE_IN),
     ):
         path = full_report / name
         assert path.stat().st_size > 50_000
@@ -381,3 +399,75 @@ def test_cell_statistics_stay_within_the_data(values: list[float]) -> None:
     assert low - tolerance <= cell["ci_low"] <= cell["ci_high"] <= high + tolerance
     assert low - tolerance <= cell["iqm"] <= high + tolerance
     assert cell["n_seeds"] == len(values)
+
+
+def test_scenarios_share_one_sweep_and_one_table(tmp_path: Path) -> None:
+    for scenario, offset in (("paper", 0.0), ("search", 2.0)):
+        for seed in (0, 1):
+            make_run(tmp_path, "dqn", 3, seed, final_targets=8 + offset, scenario=scenario)
+    result = build_report(tmp_path, algos=["dqn"], n_uavs=[3])
+    table = pd.read_csv(tmp_path / "table4.csv")
+    assert sorted(set(table["scenario"])) == ["paper", "search"]
+    assert table_cell(table, 3, "targets_found", "mean", "dqn", "search") == 10.0
+    assert table_cell(table, 3, "targets_found", "mean", "dqn", "paper") == 8.0
+    # The paper's numbers stand beside the paper scenario only.
+    assert table_cell(table, 3, "targets_found", "paper", "dqn", "paper") == 5.9
+    assert np.isnan(table_cell(table, 3, "targets_found", "paper", "dqn", "search"))
+    assert "### paper: 3 UAVs" in result.markdown and "### search: 3 UAVs" in result.markdown
+    assert {"fig9_paper.png", "fig9_search.png"} <= {p.name for p in tmp_path.iterdir()}
+
+
+def test_normalised_score_uses_random_and_the_best_reference_of_the_same_cell(
+    tmp_path: Path,
+) -> None:
+    finals = {"random": (6.0, 8.0), "keep_yaw": (9.0, 9.0), "prior_seek": (15.0, 13.0)}
+    finals |= {"dqn": (12.0, 8.0)}
+    for algo, (seed0, seed1) in finals.items():
+        make_run(tmp_path, algo, 3, 0, final_targets=seed0, scenario="search")
+        make_run(tmp_path, algo, 3, 1, final_targets=seed1, scenario="search")
+    build_report(tmp_path, algos=list(finals), n_uavs=[3])
+    results = pd.read_csv(tmp_path / "results.csv").set_index(["algo", "seed"])
+    # random's mean is 7, the best reference (prior_seek) has mean 14: a span of 7.
+    assert results.loc[("dqn", 0), "final_normalised_score"] == pytest.approx((12 - 7) / 7)
+    assert results.loc[("dqn", 1), "final_normalised_score"] == pytest.approx((8 - 7) / 7)
+    assert results.loc[("prior_seek", 1), "final_normalised_score"] == pytest.approx(6 / 7)
+    table = pd.read_csv(tmp_path / "table4.csv")
+    mean = table_cell(table, 3, "normalised_score", "mean", "dqn", "search")
+    assert mean == pytest.approx(((12 - 7) + (8 - 7)) / 2 / 7)
+    assert table_cell(table, 3, "normalised_score", "mean", "prior_seek", "search") == 1.0
+
+
+def test_normalised_score_is_empty_without_random_or_a_reference(tmp_path: Path) -> None:
+    make_run(tmp_path, "dqn", 3, 0, final_targets=12.0)
+    make_run(tmp_path, "random", 3, 0, final_targets=7.0)
+    build_report(tmp_path, algos=["dqn", "random"], n_uavs=[3])
+    results = pd.read_csv(tmp_path / "results.csv")
+    assert results["final_normalised_score"].isna().all()
+
+
+def test_a_cell_mixing_configs_is_refused_naming_both_folders(tmp_path: Path) -> None:
+    first = make_run(tmp_path, "dqn", 3, 0, fingerprint="aaaaaaaaaaaa")
+    second = make_run(tmp_path, "dqn", 3, 1, fingerprint="bbbbbbbbbbbb")
+    with pytest.raises(report.ReportError, match="mixes configs") as caught:
+        build_report(tmp_path, algos=["dqn"], n_uavs=[3])
+    assert str(first) in str(caught.value) and str(second) in str(caught.value)
+
+
+def test_variant_labels_are_their_own_rows(tmp_path: Path) -> None:
+    make_run(tmp_path, "dqn", 3, 0, final_targets=9.0)
+    make_run(tmp_path, "dqn@algo.lr=0.001", 3, 0, final_targets=11.0)
+    result = build_report(tmp_path, n_uavs=[3])
+    table = pd.read_csv(tmp_path / "table4.csv")
+    assert table_cell(table, 3, "targets_found", "mean", "dqn@algo.lr=0.001") == 11.0
+    assert table_cell(table, 3, "targets_found", "mean", "dqn") == 9.0
+    assert "| DQN [algo.lr=0.001] |" in result.markdown
+
+
+def test_a_metric_that_a_run_predates_reads_as_nan(tmp_path: Path) -> None:
+    run_dir = make_run(tmp_path, "dqn", 3, 0, final_targets=9.0)
+    _drop_eval_column(run_dir, "episode_length")
+    _edit_summary(run_dir, lambda s: [s[g].pop("episode_length") for g in ("final", "best")])
+    build_report(tmp_path, algos=["dqn"], n_uavs=[3])
+    results = pd.read_csv(tmp_path / "results.csv")
+    assert np.isnan(results["final_episode_length"].item())
+    assert results["final_targets_found"].item() == 9.0

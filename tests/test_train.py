@@ -16,7 +16,7 @@ from omegaconf.errors import ConfigKeyError, ValidationError
 
 import algos.trainer as trainer
 from algos import ALGORITHMS
-from algos.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS
+from algos.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS, RunConfigMismatch
 from tests.conftest import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -121,17 +121,20 @@ def test_finished_run_is_skipped_and_left_untouched(tmp_path, capsys):
 
 
 @pytest.mark.parametrize(
-    ("override", "error", "names"),
+    ("overrides", "error", "names"),
     [
-        ("algo.lrr=0.1", ConfigCompositionException, "lrr"),
-        ("env.n_uavs=three", ConfigCompositionException, "n_uavs"),
-        ("algo=ppo", ConfigCompositionException, "podqn"),
-        ("budget.total_framez=10", ConfigCompositionException, "total_framez"),
+        (["algo.lrr=0.1"], ConfigCompositionException, "lrr"),
+        (["env.n_uavs=three"], ConfigCompositionException, "n_uavs"),
+        (["algo=ppo"], ConfigCompositionException, "podqn"),
+        (["budget.total_framez=10"], ConfigCompositionException, "total_framez"),
+        # Each algorithm has its own typed config: QMIX's field is no DQN field.
+        (["algo=dqn", "algo.mixing_embed=999"], ConfigCompositionException, "mixing_embed"),
+        (["algo=random", "algo.lr=0.1"], ConfigCompositionException, "lr"),
     ],
 )
-def test_bad_overrides_fail_before_training_naming_the_key(override, error, names):
+def test_bad_overrides_fail_before_training_naming_the_key(overrides, error, names):
     with pytest.raises(error) as info:
-        compose_config(override)
+        compose_config(*overrides)
     text = str(info.value) + str(info.value.__cause__)
     assert names in text
 
@@ -178,3 +181,78 @@ def test_structured_config_types_survive_composition():
     with pytest.raises((ValidationError, ConfigKeyError)):
         raw.env.n_uavs = "many"
     assert os.path.isfile(ROOT / "conf" / "algo" / "podqn.yaml")
+
+
+def test_a_finished_folder_refuses_another_config_naming_the_keys(tmp_path):
+    """The issue's three commands: same config skips; another lr or algorithm fails."""
+    trainer.train(compose_config("algo=dqn", "budget=smoke", "algo.lr=1e-4"), tmp_path)
+    with pytest.raises(RunConfigMismatch) as changed_lr:
+        trainer.train(compose_config("algo=dqn", "budget=smoke", "algo.lr=5e-3"), tmp_path)
+    assert "algo.lr: recorded 0.0001, requested 0.005" in str(changed_lr.value)
+    assert "overwrite=true" in str(changed_lr.value)
+    with pytest.raises(RunConfigMismatch) as changed_algo:
+        trainer.train(compose_config("algo=podqn", "budget=smoke"), tmp_path)
+    assert "algo.name: recorded dqn, requested podqn" in str(changed_algo.value)
+    # Presentation knobs are not part of a run's identity: this one still skips.
+    again = trainer.train(compose_config("algo=dqn", "budget=smoke", "threads=1"), tmp_path)
+    assert again["status"] == "finished"
+
+
+def test_an_interrupted_folder_resumes_only_for_its_own_config(tmp_path, monkeypatch):
+    overrides = ["algo=dqn", "budget=smoke", "budget.checkpoint_every=800"]
+    real_evaluate = trainer.evaluate
+    calls = {"n": 0}
+
+    def crash_on_third_evaluation(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return real_evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(trainer, "evaluate", crash_on_third_evaluation)
+    with pytest.raises(KeyboardInterrupt):
+        trainer.train(compose_config(*overrides), tmp_path)
+    monkeypatch.setattr(trainer, "evaluate", real_evaluate)
+    with pytest.raises(RunConfigMismatch, match=r"budget\.total_frames"):
+        trainer.train(compose_config(*overrides, "budget.total_frames=2400"), tmp_path)
+    resumed = trainer.train(compose_config(*overrides), tmp_path)
+    assert resumed["status"] == "finished" and resumed["frames"] == 1600
+
+
+def test_overwrite_moves_the_old_folder_aside(tmp_path):
+    run_dir = tmp_path / "seed0"
+    first = trainer.train(compose_config("algo=random", "budget=smoke"), run_dir)
+    second = trainer.train(
+        compose_config("algo=random", "budget=smoke", "env.sensor_range=5", "overwrite=true"),
+        run_dir,
+    )
+    aside = [p for p in tmp_path.iterdir() if p.name.startswith("seed0.replaced-")]
+    assert len(aside) == 1
+    assert json.loads((aside[0] / "summary.json").read_text())["final"] == first["final"]
+    assert "sensor_range: 5.0" in (run_dir / "config.yaml").read_text()
+    assert second["fingerprint"] != first["fingerprint"]
+
+
+def test_summary_records_the_scenario_and_a_seed_free_fingerprint(tmp_path):
+    seed0 = trainer.train(compose_config("algo=random", "budget=smoke"), tmp_path / "a")
+    seed1 = trainer.train(compose_config("algo=random", "budget=smoke", "seed=1"), tmp_path / "b")
+    other = trainer.train(
+        compose_config("algo=random", "budget=smoke", "env.t_limit=40"), tmp_path / "c"
+    )
+    assert seed0["scenario"] == "paper"
+    assert seed0["fingerprint"] == seed1["fingerprint"] != other["fingerprint"]
+
+
+def test_the_cli_puts_scenario_and_result_changing_overrides_in_the_path(tmp_path):
+    command = [
+        sys.executable, "-m", "benchmarks.train", "-m", "algo=random", "budget=smoke",
+        "env=paper,search", "budget.total_frames=800", f"out_dir={tmp_path}", "progress=false",
+        "threads=1",
+    ]  # fmt: skip
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=240)
+    assert result.returncode == 0, result.stderr[-2000:]
+    found = sorted(str(p.parent.relative_to(tmp_path)) for p in tmp_path.rglob("summary.json"))
+    assert found == [
+        "smoke@budget.total_frames=800/paper/random/n3/seed0",
+        "smoke@budget.total_frames=800/search/random/n3/seed0",
+    ]

@@ -1,4 +1,4 @@
 # Double DQN target (online argmax, target value).
 defaults:
-  - algo_schema
+  - double_dqn_schema
 name: double_dqn

@@ -1,4 +1,4 @@
 # Independent DQN with a shared MLP; hard target copy every hard_update_interval updates.
 defaults:
-  - algo_schema
+  - dqn_schema
 name: dqn

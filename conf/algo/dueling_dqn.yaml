@@ -1,4 +1,4 @@
 # Dueling head (TorchRL DuelingMlpDQNet), DQN target.
 defaults:
-  - algo_schema
+  - dueling_dqn_schema
 name: dueling_dqn

@@ -1,6 +1,6 @@
 # PODQN (Table 1): recurrent dueling double DQN, soft target update tau = 0.05.
 defaults:
-  - algo_schema
+  - podqn_schema
 name: podqn
 target_update: soft
 tau: 0.05

@@ -1,4 +1,4 @@
 # Recurrent agents, team reward, monotonic mixer on the global state.
 defaults:
-  - algo_schema
+  - qmix_schema
 name: qmix

@@ -1,4 +1,4 @@
 # Uniform random actions (no learning).
 defaults:
-  - algo_schema
+  - random_schema
 name: random

@@ -1,4 +1,4 @@
 # Recurrent agents, team reward, Q_team = sum of Q_i.
 defaults:
-  - algo_schema
+  - vdn_schema
 name: vdn

@@ -1,0 +1,115 @@
+"""Which config keys make a run what it is: fingerprints, config diffs, folder variants.
+
+A run folder records its resolved config (`config.yaml`). Everything in it changes the
+results except `PRESENTATION_KEYS`: how progress is shown, how many threads compute
+the same numbers, where logs go, which device runs the (same) arithmetic, how often a
+bit-exact checkpoint is written, and the labels `env.name` / `budget.name` (a label
+names a config; it does not change one). Two runs are the same experiment exactly when
+their configs agree outside those keys; a cell (all seeds of one algorithm, scenario and
+UAV count) is consistent when its runs share one `fingerprint` (the same, minus seed).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Iterable, Mapping
+from typing import Any
+
+PRESENTATION_KEYS = (
+    "progress",
+    "threads",
+    "out_dir",
+    "device",
+    "overwrite",
+    "logger",
+    "budget.checkpoint_every",
+    "budget.name",
+    "env.name",
+)
+"""Dotted keys (or whole sections) that never change a run's numbers."""
+
+PATH_KEYS = ("algo", "env", "budget", "env.n_uavs", "seed")
+"""Overrides already spelled out by the run folder's path."""
+
+VARIANT_GROUPS = ("budget", "env", "algo")
+"""Path levels that carry the overrides of their section (`algo` carries the rest)."""
+
+MAX_VARIANT_CHARS = 96
+ABSENT = "<absent>"
+
+
+def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
+    """{"algo": {"lr": 1e-4}} -> {"algo.lr": 1e-4}; lists stay values."""
+    flat: dict[str, Any] = {}
+    for key, value in config.items():
+        dotted = f"{prefix}{key}"
+        if isinstance(value, Mapping):
+            flat |= flatten(value, f"{dotted}.")
+        else:
+            flat[dotted] = list(value) if isinstance(value, list | tuple) else value
+    return flat
+
+
+def _is_presentation(key: str) -> bool:
+    return any(key == p or key.startswith(f"{p}.") for p in PRESENTATION_KEYS)
+
+
+def result_config(config: Mapping[str, Any]) -> dict[str, Any]:
+    """The flattened config without presentation keys: what decides a run's numbers."""
+    return {k: v for k, v in flatten(config).items() if not _is_presentation(k)}
+
+
+def config_differences(
+    recorded: Mapping[str, Any], requested: Mapping[str, Any]
+) -> list[tuple[str, Any, Any]]:
+    """(key, recorded value, requested value) for every result key that differs."""
+    old, new = result_config(recorded), result_config(requested)
+    keys = sorted(set(old) | set(new))
+    return [
+        (k, old.get(k, ABSENT), new.get(k, ABSENT))
+        for k in keys
+        if old.get(k, ABSENT) != new.get(k, ABSENT)
+    ]
+
+
+def fingerprint(config: Mapping[str, Any]) -> str:
+    """12 hex digits identifying a cell's config: the result keys minus the seed."""
+    cell = {k: v for k, v in result_config(config).items() if k != "seed"}
+    canonical = json.dumps(cell, sort_keys=True, default=str, separators=(",", ":"))
+    return hashlib.sha256(canonical.encode()).hexdigest()[:12]
+
+
+def _override_key(override: str) -> str:
+    return override.split("=", 1)[0].lstrip("+~")
+
+
+def _group_of(key: str) -> str:
+    section = key.split(".", 1)[0].split("/", 1)[0]
+    return section if section in ("budget", "env") else "algo"
+
+
+def folder_variant(overrides: Iterable[str], group: str) -> str:
+    """Suffix for a path level: "" or "@k=v,..." from the task overrides of that section.
+
+    `budget.total_frames=3200` lands on the budget folder, `env.sensor_range=5` on the
+    scenario folder, everything else that changes results (`algo.lr=...`, a group
+    choice such as `hparams=paper`) on the algorithm folder, so distinct configs never
+    share a folder and a tuning study's trials each get their own.
+    """
+    if group not in VARIANT_GROUPS:
+        raise ValueError(f"variant group must be one of {VARIANT_GROUPS}, got {group!r}")
+    chosen = sorted(
+        str(o)
+        for o in overrides
+        if _group_of(key := _override_key(str(o))) == group
+        and key not in PATH_KEYS
+        and not _is_presentation(key)
+    )
+    if not chosen:
+        return ""
+    text = ",".join(chosen).replace("/", "_")
+    if len(text) > MAX_VARIANT_CHARS:  # keep folder names short and still unique
+        digest = hashlib.sha256(text.encode()).hexdigest()[:10]
+        text = f"{text[: MAX_VARIANT_CHARS - 11]}~{digest}"
+    return f"@{text}"

@@ -1,0 +1,81 @@
+"""Which keys make a run what it is: diffs, fingerprints, folder variants."""
+
+from __future__ import annotations
+
+import pytest
+
+from conf.run_identity import config_differences, fingerprint, folder_variant
+
+BASE = {
+    "seed": 0,
+    "progress": True,
+    "threads": 0,
+    "device": "cpu",
+    "logger": {"name": "csv"},
+    "env": {"name": "paper", "n_uavs": 3, "sensor_range": 7.5},
+    "algo": {"name": "dqn", "lr": 1e-4, "hidden_sizes": [64, 64]},
+    "budget": {"name": "smoke", "total_frames": 1600, "checkpoint_every": 0},
+}
+
+
+def changed(**sections):
+    config = {k: (dict(v) if isinstance(v, dict) else v) for k, v in BASE.items()}
+    for dotted, value in sections.items():
+        section, _, key = dotted.partition("__")
+        if key:
+            config[section][key] = value
+        else:
+            config[section] = value
+    return config
+
+
+def test_presentation_keys_and_labels_are_not_differences():
+    other = changed(progress=False, threads=2, device="cuda", logger={"name": "wandb"})
+    other["budget"]["checkpoint_every"] = 800
+    other["env"]["name"] = "renamed"
+    assert config_differences(BASE, other) == []
+    assert fingerprint(BASE) == fingerprint(other)
+
+
+def test_result_keys_are_listed_with_both_values():
+    other = changed(algo__lr=5e-3, algo__hidden_sizes=[32])
+    assert config_differences(BASE, other) == [
+        ("algo.hidden_sizes", [64, 64], [32]),
+        ("algo.lr", 1e-4, 5e-3),
+    ]
+    extra = changed(algo={"name": "qmix", "lr": 1e-4, "mixing_embed": 32})
+    keys = [key for key, _, _ in config_differences(BASE, extra)]
+    assert keys == ["algo.hidden_sizes", "algo.mixing_embed", "algo.name"]
+
+
+def test_fingerprint_ignores_the_seed_only():
+    assert fingerprint(changed(seed=3)) == fingerprint(BASE)
+    assert fingerprint(changed(env__sensor_range=5.0)) != fingerprint(BASE)
+    assert len(fingerprint(BASE)) == 12
+
+
+@pytest.mark.parametrize(
+    ("overrides", "group", "expected"),
+    [
+        (["algo=dqn", "seed=1", "env=search", "env.n_uavs=4"], "algo", ""),
+        (["algo=dqn", "algo.lr=0.001", "budget.total_frames=800"], "algo", "@algo.lr=0.001"),
+        (["algo.lr=0.001", "budget.total_frames=800"], "budget", "@budget.total_frames=800"),
+        (["env.sensor_range=5", "env.n_uavs=4", "progress=false"], "env", "@env.sensor_range=5"),
+        (["threads=1", "logger=wandb", "device=cuda", "out_dir=x", "overwrite=true"], "algo", ""),
+        (["+hparams=paper", "algo.tau=0.1"], "algo", "@+hparams=paper,algo.tau=0.1"),
+        (["env.targets_file=/data/t.csv"], "env", "@env.targets_file=_data_t.csv"),
+    ],
+)
+def test_folder_variant_carries_each_sections_overrides(overrides, group, expected):
+    assert folder_variant(overrides, group) == expected
+
+
+def test_long_variants_stay_short_and_distinct():
+    first = folder_variant([f"algo.hidden_sizes=[{','.join(['256'] * 40)}]"], "algo")
+    second = folder_variant([f"algo.hidden_sizes=[{','.join(['256'] * 41)}]"], "algo")
+    assert len(first) <= 97 and first != second
+
+
+def test_unknown_variant_group_fails():
+    with pytest.raises(ValueError, match="variant group must be one of"):
+        folder_variant([], "hydra")
