@@ -17,6 +17,10 @@ import torch
 
 SPAWN_MODES = ("corner", "edge", "random")
 OBS_PRESETS = ("paper", "local", "team")
+LAYOUTS = ("fixed", "shifted", "uniform")
+# A shifted layout keeps every listed position at least this far inside each map edge.
+SHIFT_MARGIN = 1.0
+SHIFT_TOLERANCE = 1e-4
 CORNER_COLUMNS = 12
 CORNER_SPACING = 4.0
 CORNER_MARGIN = 2.0
@@ -57,6 +61,8 @@ class EnvConfig:
     """Initial placement: corner | edge | random."""
     targets_file: str = ""
     """CSV with header id,determinate,x,y; empty means the paper's Table 3 (shipped)."""
+    layout: str = "fixed"
+    """Target layout per episode: fixed (as listed) | shifted (one random offset) | uniform."""
     target_jitter: float = 2.0
     """Indeterminate targets move by U(-jitter, +jitter) per axis at every reset."""
     target_speed: float = 0.0
@@ -102,6 +108,8 @@ class EnvConfig:
             raise ConfigError(f"spawn must be one of {SPAWN_MODES}, got {self.spawn!r}")
         if self.obs not in OBS_PRESETS:
             raise ConfigError(f"obs must be one of {OBS_PRESETS}, got {self.obs!r}")
+        if self.layout not in LAYOUTS:
+            raise ConfigError(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
         if self.spawn == "corner":
             rows = math.ceil(self.n_uavs / CORNER_COLUMNS)
             max_x = CORNER_MARGIN + CORNER_SPACING * (min(self.n_uavs, CORNER_COLUMNS) - 1)
@@ -137,7 +145,12 @@ class EnvConfig:
         else:
             path = Path(DEFAULT_TARGETS_FILE)
             text = resources.files("envs.data").joinpath(DEFAULT_TARGETS_FILE).read_text()
-        return parse_targets(text, source=str(path), width=self.width, height=self.height)
+        positions, determinate = parse_targets(
+            text, source=str(path), width=self.width, height=self.height
+        )
+        if self.layout == "shifted":
+            check_shift_fits(positions, self.width, self.height, source=str(path))
+        return positions, determinate
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvConfig:
@@ -168,6 +181,26 @@ def _corner_capacity(width: float, height: float) -> int:
     if columns <= 0 or rows <= 0:
         return 0
     return columns if columns < CORNER_COLUMNS else CORNER_COLUMNS * rows
+
+
+def check_shift_fits(positions: torch.Tensor, width: float, height: float, *, source: str) -> None:
+    """Raise ConfigError if no translation puts every listed target in the shift window.
+
+    The window is [SHIFT_MARGIN, width - SHIFT_MARGIN] x [SHIFT_MARGIN, height - SHIFT_MARGIN];
+    a translation exists exactly when the layout's bounding box is no larger than it. The
+    positions are float32, so a box that fits in decimal may exceed the room by rounding:
+    SHIFT_TOLERANCE absorbs that (the offsets then stay within it of the window).
+    """
+    span_x, span_y = (positions.amax(dim=0) - positions.amin(dim=0)).tolist()
+    room_x, room_y = width - 2 * SHIFT_MARGIN, height - 2 * SHIFT_MARGIN
+    if span_x > room_x + SHIFT_TOLERANCE or span_y > room_y + SHIFT_TOLERANCE:
+        raise ConfigError(
+            f"layout='shifted' needs the targets of {source!r} (bounding box {span_x:g} x "
+            f"{span_y:g}) to fit inside [{SHIFT_MARGIN:g}, {width - SHIFT_MARGIN:g}] x "
+            f"[{SHIFT_MARGIN:g}, {height - SHIFT_MARGIN:g}] (at most {max(room_x, 0):g} x "
+            f"{max(room_y, 0):g}); use layout='fixed' or layout='uniform', a smaller layout "
+            "or a larger map"
+        )
 
 
 _TRUE = {"true", "1", "yes"}

@@ -15,7 +15,14 @@ from typing import NamedTuple
 
 import torch
 
-from envs.config import CORNER_COLUMNS, CORNER_MARGIN, CORNER_SPACING, ConfigError, EnvConfig
+from envs.config import (
+    CORNER_COLUMNS,
+    CORNER_MARGIN,
+    CORNER_SPACING,
+    SHIFT_MARGIN,
+    ConfigError,
+    EnvConfig,
+)
 
 YAW_STEP = math.pi / 18  # 10 degrees per turn action [§3.1, Eq. 1]
 # Action index -> yaw change: 0 keeps the yaw, 1 turns counter-clockwise, 2 clockwise.
@@ -198,11 +205,45 @@ def place_targets(
     batch: int,
     generator: torch.Generator | None,
 ) -> torch.Tensor:
-    """Targets `[batch, m, 2]`: determinate ones as listed, the rest jittered and clipped."""
-    noise = torch.rand((batch, *listed.shape), generator=generator, device=listed.device)
+    """Targets `[batch, m, 2]` for one episode per row, by `config.layout` (SPEC §2.2).
+
+    - fixed: determinate targets as listed, indeterminate ones jittered, clipped to the map;
+    - shifted: the whole listed layout translated by one offset per row, uniform over
+      `shift_bounds`, then jittered and clipped as in fixed;
+    - uniform: every target uniform on the map (the listed positions only give m).
+
+    Draw order, from `generator`: shifted draws the offsets `[batch, 1, 2]` first, then
+    fixed and shifted draw the jitter `[batch, m, 2]`; uniform draws `[batch, m, 2]` only.
+    So fixed consumes the stream exactly as it did before layouts existed.
+    """
+    device, shape = listed.device, (batch, *listed.shape)
+    if config.layout == "uniform":
+        return torch.rand(shape, generator=generator, device=device) * _map_size(config, listed)
+    if config.layout == "shifted":
+        low, high = shift_bounds(listed, config)
+        u = torch.rand((batch, 1, 2), generator=generator, device=device)
+        listed = listed + (low + u * (high - low))
+    noise = torch.rand(shape, generator=generator, device=device)
     noise = (noise * 2 - 1) * config.target_jitter
     noise = noise * (~determinate).unsqueeze(-1).to(noise.dtype)
     return clip_to_map(listed + noise, config)
+
+
+def shift_bounds(listed: torch.Tensor, config: EnvConfig) -> tuple[torch.Tensor, torch.Tensor]:
+    """Lowest and highest offsets `[2]` that keep every listed target in the shift window.
+
+    The window is `[SHIFT_MARGIN, width - SHIFT_MARGIN] x [SHIFT_MARGIN, height - SHIFT_MARGIN]`;
+    `EnvConfig.load_targets` has already checked that low <= high on both axes.
+    """
+    margin = torch.full((2,), SHIFT_MARGIN, device=listed.device, dtype=listed.dtype)
+    low = margin - listed.amin(dim=0)
+    high = _map_size(config, listed) - margin - listed.amax(dim=0)
+    return low, high
+
+
+def _map_size(config: EnvConfig, like: torch.Tensor) -> torch.Tensor:
+    """(width, height) `[2]` on `like`'s device and dtype."""
+    return torch.tensor([config.width, config.height], device=like.device, dtype=like.dtype)
 
 
 def random_walk(
@@ -216,8 +257,7 @@ def random_walk(
 
 
 def clip_to_map(points: torch.Tensor, config: EnvConfig) -> torch.Tensor:
-    upper = torch.tensor([config.width, config.height], device=points.device, dtype=points.dtype)
-    return torch.minimum(points.clamp_min(0.0), upper)
+    return torch.minimum(points.clamp_min(0.0), _map_size(config, points))
 
 
 def readings(

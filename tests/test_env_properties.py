@@ -1,7 +1,7 @@
 """Property tests of `UAVSearchEnv` (SPEC §2) with hypothesis.
 
-Random configurations (1..8 UAVs, 1..5 targets, every spawn mode and preset, random
-reward weights) and random action sequences, with auto-resets inside the run. Every
+Random configurations (1..8 UAVs, 1..5 targets, every spawn mode, target layout and
+preset, random reward weights) and random action sequences, with auto-resets inside the run. Every
 step is checked against the rules of SPEC §2 recomputed here in float64 numpy.
 """
 
@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 from torchrl.envs.utils import step_mdp
 
 from envs import UAVSearchEnv
-from envs.config import OBS_PRESETS, SPAWN_MODES
+from envs.config import LAYOUTS, OBS_PRESETS, SPAWN_MODES
 
 SETTINGS = settings(
     max_examples=60,
@@ -43,9 +43,12 @@ def scenarios(draw, max_steps=40):
     n = draw(st.integers(1, 8))
     num_envs = draw(st.integers(1, 3))
     m = draw(st.integers(1, 5))
-    coordinate = st.floats(0.0, 50.0, allow_nan=False)
+    layout = draw(st.sampled_from(LAYOUTS))
+    # A shifted layout must fit inside [1, 49]^2 after some translation: a span <= 48 does.
+    coordinate = st.floats(0.0, 48.0 if layout == "shifted" else 50.0, allow_nan=False)
     targets = [(draw(st.booleans()), draw(coordinate), draw(coordinate)) for _ in range(m)]
     config = {
+        "layout": layout,
         "n_uavs": n,
         "spawn": draw(st.sampled_from(SPAWN_MODES)),
         "obs": draw(st.sampled_from(OBS_PRESETS)),
@@ -118,7 +121,7 @@ def run(env, actions, start=None):
 
 
 def check_fresh_rows(env, world, rows):
-    """Rows just reset: t and statistics zero, nothing found, the spawn rule, listed targets."""
+    """Rows just reset: t and statistics zero, nothing found, the spawn and layout rules."""
     if not rows.any():
         return
     cfg = env.config
@@ -126,11 +129,23 @@ def check_fresh_rows(env, world, rows):
         assert (world[key][rows] == 0).all(), key
     assert not world["found"][rows].any()
     targets = world["targets"][rows]
-    det = env.determinate
-    assert (targets[:, det] == env.listed_targets[det]).all()
-    offset = (targets[:, ~det] - env.listed_targets[~det]).abs()
-    assert (offset <= cfg.target_jitter + 1e-5).all()
     assert ((targets >= 0) & (targets <= torch.tensor([cfg.width, cfg.height]))).all()
+    det, listed = env.determinate, env.listed_targets
+    if cfg.layout != "uniform":
+        if cfg.layout == "shifted":  # one offset per row, recovered from a determinate target
+            if not det.any():
+                return
+            shift = targets[:, det][:, :1] - listed[det][:1]
+            listed = listed + shift  # [rows, m, 2]
+            window = torch.tensor([cfg.width - 1.0, cfg.height - 1.0])
+            assert ((listed >= 1.0 - 1e-4) & (listed <= window + 1e-4)).all()
+        torch.testing.assert_close(
+            targets[:, det], listed[..., det, :].expand_as(targets[:, det]), atol=1e-4, rtol=0
+        )
+        if cfg.layout == "fixed":
+            assert (targets[:, det] == listed[det]).all()
+        offset = (targets[:, ~det] - listed[..., ~det, :]).abs()
+        assert (offset <= cfg.target_jitter + 1e-4).all()
     p, yaw, n = world["positions"][rows], world["yaw"][rows], env.n_uavs
     i = torch.arange(n, dtype=torch.float32)
     if cfg.spawn == "corner":

@@ -3,7 +3,7 @@
 - `parallel_api_test` for 1 and 3 UAVs and every observation preset;
 - same seed + same actions: the PettingZoo env and `UAVSearchEnv(num_envs=1)` agree
   exactly, step by step, over whole episodes (reseeded and continued), random spawn,
-  moving targets and early termination included;
+  moving targets, shifted and uniform layouts and early termination included;
 - render returns a non-blank HxWx3 uint8 image; demo and `env_throughput --quick` run.
 """
 
@@ -88,8 +88,18 @@ def _trajectories_match(pz, batched, rng, reset_seed=None):
         {"n_uavs": 4, "spawn": "random", "target_speed": 0.5, "obs": "team", "agent_id": True},
         {"n_uavs": 2, "spawn": "edge", "obs": "local"},
         {"n_uavs": 3, "sensor_range": 30.0},  # finds everything early: termination path
+        {"n_uavs": 3, "spawn": "random", "layout": "shifted"},
+        {"n_uavs": 2, "layout": "uniform", "target_speed": 0.3},
     ],
-    ids=["default", "random-spawn", "moving-targets", "edge-local", "terminates"],
+    ids=[
+        "default",
+        "random-spawn",
+        "moving-targets",
+        "edge-local",
+        "terminates",
+        "shifted",
+        "uniform",
+    ],
 )
 def test_same_trajectory_as_batched_env(kwargs):
     seed = 11
