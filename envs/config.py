@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
@@ -21,6 +22,8 @@ LAYOUTS = ("fixed", "shifted", "uniform")
 # A shifted layout keeps every listed position at least this far inside each map edge.
 SHIFT_MARGIN = 1.0
 SHIFT_TOLERANCE = 1e-4
+# The scenario label becomes a folder name: keep it to characters safe on every filesystem.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
 CORNER_COLUMNS = 12
 CORNER_SPACING = 4.0
 CORNER_MARGIN = 2.0
@@ -35,6 +38,8 @@ class ConfigError(ValueError):
 class EnvConfig:
     """Every parameter of the search environment, named as in SPEC §2."""
 
+    name: str = "custom"
+    """Scenario label (letters, digits, _ and -); names output folders, never changes dynamics."""
     n_uavs: int = 3
     """Number of UAVs (the paper uses 3, 4 and 5)."""
     width: float = 50.0
@@ -110,6 +115,11 @@ class EnvConfig:
             raise ConfigError(f"obs must be one of {OBS_PRESETS}, got {self.obs!r}")
         if self.layout not in LAYOUTS:
             raise ConfigError(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
+        if not isinstance(self.name, str) or not NAME_PATTERN.fullmatch(self.name):
+            raise ConfigError(
+                "name must be a non-empty string of letters, digits, '_' and '-' (it becomes "
+                f"a folder name), got {self.name!r}"
+            )
         if self.spawn == "corner":
             rows = math.ceil(self.n_uavs / CORNER_COLUMNS)
             max_x = CORNER_MARGIN + CORNER_SPACING * (min(self.n_uavs, CORNER_COLUMNS) - 1)

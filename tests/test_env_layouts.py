@@ -1,4 +1,4 @@
-"""Target layouts (SPEC §2.2, v2).
+"""Target layouts (SPEC §2.2, v2), the scenario label and the scenario presets (SPEC §6).
 
 Expected target positions are recomputed here from the documented draw order of
 `dynamics.place_targets` on a copy of the generator: shifted draws the per-episode
@@ -18,6 +18,7 @@ from torchrl.envs.utils import check_env_specs
 
 from envs import ConfigError, EnvConfig, UAVSearchEnv, dynamics
 from envs.config import LAYOUTS
+from tests.conftest import compose_config
 
 
 def write_targets(path, rows):
@@ -191,6 +192,45 @@ def test_check_env_specs_for_every_layout(layout):
     td = env.rollout(60, break_when_any_done=False)  # crosses episode ends (t_limit 50)
     state = td["next", "state"][..., 8:].reshape(3, 60, 15, 3)
     assert ((state[..., :2] >= 0) & (state[..., :2] <= 1)).all()
+
+
+@pytest.mark.parametrize("name", ["paper", "search-2", "my_scenario", "A1"])
+def test_valid_names(name):
+    assert UAVSearchEnv(name=name).config.name == name
+
+
+@pytest.mark.parametrize("name", ["", "two words", "../up", "a/b", "é", 3, None])
+def test_bad_names_raise_naming_the_field(name):
+    with pytest.raises(ConfigError, match=r"name must be .*letters, digits"):
+        UAVSearchEnv(name=name)
+
+
+def test_name_does_not_change_the_dynamics():
+    runs = []
+    for name in ("custom", "other"):
+        env = UAVSearchEnv(num_envs=2, spawn="random", layout="shifted", name=name, seed=3)
+        torch.manual_seed(0)  # rollout's random actions come from torch's global RNG
+        runs.append(env.rollout(20, break_when_any_done=False))
+    assert (runs[0] == runs[1]).all()
+
+
+# -- presets -----------------------------------------------------------------------------
+PRESETS = {  # SPEC §6: env= -> (spawn, layout, target_speed)
+    "paper": ("corner", "fixed", 0.0),
+    "search": ("random", "fixed", 0.0),
+    "unknown": ("random", "shifted", 0.0),
+    "dynamic": ("random", "fixed", 0.3),
+}
+
+
+@pytest.mark.parametrize("preset", list(PRESETS))
+def test_scenario_presets(preset):
+    env_cfg = compose_config(f"env={preset}").env
+    assert isinstance(env_cfg, EnvConfig)
+    assert env_cfg.name == preset
+    assert (env_cfg.spawn, env_cfg.layout, env_cfg.target_speed) == PRESETS[preset]
+    env = UAVSearchEnv(num_envs=2, seed=0, config=env_cfg)
+    assert env.rollout(3)["next", "reward"].shape == (2, 3, 1)
 
 
 # -- rendering ---------------------------------------------------------------------------
