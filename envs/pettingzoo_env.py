@@ -6,7 +6,8 @@ the same actions they produce the same observations, rewards, terminations and
 truncations. This class only translates between TensorDicts and PettingZoo's
 per-agent dictionaries of numpy values, and keeps the trail history for rendering.
 
-Seeding mirrors the batched env exactly:
+Seeding mirrors the batched env exactly. Construction draws nothing from the episode
+stream, so the first two lines below are the same episode:
 - `UAVSearchParallelEnv(seed=s).reset()` == `UAVSearchEnv(num_envs=1, seed=s).reset()`;
 - `reset(seed=s)` == `env.set_seed(s); env.reset()` on the batched env;
 - `reset()` without a seed continues the generator, like a second `env.reset()`.

@@ -33,7 +33,9 @@ class UAVSearchEnv(EnvBase):
     Args:
         num_envs: number of independent episodes in the batch (B).
         device: torch device for all state and outputs.
-        seed: seed of the env's own generator (spawn, jitter, target walk).
+        seed: seed of the env's own generator (spawn, targets, target walk); None derives
+            one from torch's global RNG. Construction draws nothing from that generator,
+            so `UAVSearchEnv(seed=s).reset()` equals `env.set_seed(s); env.reset()`.
         config: an `EnvConfig`; alternatively pass its fields as keyword arguments,
             e.g. `UAVSearchEnv(num_envs=64, n_uavs=5, obs="team")`.
     """
@@ -63,11 +65,14 @@ class UAVSearchEnv(EnvBase):
         self.obs_dim = dynamics.observation_dim(config, self.n_targets)
         self._order = dynamics.teammate_order(self.n_uavs, self.device)
         self._make_specs()
-        if seed is None:  # derive from torch's global RNG so torch.manual_seed governs it
-            seed = int(torch.empty((), dtype=torch.int64).random_().item())
         self._generator = torch.Generator(device=self.device)
         self.set_seed(seed)
-        self.world = self._fresh_world()  # fails here, at construction, if spawn cannot fit
+        # A world must exist before the first reset (set_world, tests). It is drawn from a
+        # throwaway generator seeded like the env's, so the episode stream stays untouched,
+        # this world equals the one the first reset() draws, and an impossible spawn still
+        # fails here, at construction.
+        preview = torch.Generator(device=self.device).manual_seed(self._seed)
+        self.world = self._fresh_world(generator=preview)
 
     # -- specs -------------------------------------------------------------------------
     def _make_specs(self) -> None:
@@ -116,14 +121,18 @@ class UAVSearchEnv(EnvBase):
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:  # a fresh seed, as torch.Generator.seed() would pick
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
-        self._generator.manual_seed(int(seed))
+        self._seed = int(seed)  # kept to seed the construction-time preview generator
+        self._generator.manual_seed(self._seed)
 
     # -- world state -------------------------------------------------------------------
-    def _fresh_world(self, batch: int | None = None) -> dict[str, torch.Tensor]:
+    def _fresh_world(
+        self, batch: int | None = None, generator: torch.Generator | None = None
+    ) -> dict[str, torch.Tensor]:
         batch = self.batch_size[0] if batch is None else batch
-        positions, yaw = dynamics.spawn(self.config, batch, self._generator, self.device)
+        generator = self._generator if generator is None else generator
+        positions, yaw = dynamics.spawn(self.config, batch, generator, self.device)
         targets = dynamics.place_targets(
-            self.listed_targets, self.determinate, self.config, batch, self._generator
+            self.listed_targets, self.determinate, self.config, batch, generator
         )
         zeros = torch.zeros(batch, dtype=torch.int64, device=self.device)
         return {

@@ -1,0 +1,84 @@
+"""Constructor options of `UAVSearchEnv` and the package surface (SPEC §2.6, v2).
+
+- seeding: construction draws nothing from the episode stream;
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from envs import ConfigError, UAVSearchEnv
+
+CONFIGS = {
+    "corner": {},
+    "random": {"spawn": "random", "n_uavs": 5},
+    "shifted-walk": {"spawn": "random", "layout": "shifted", "target_speed": 0.5},
+    "uniform": {"layout": "uniform", "spawn": "edge", "n_uavs": 2},
+}
+
+
+def trajectory(env, steps=40, action_seed=9):
+    """Reset, then `steps` random joint actions with auto-resets; the outputs, in order."""
+    generator = torch.Generator().manual_seed(action_seed)
+    td = env.reset()
+    frames = [td.clone()]
+    for _ in range(steps):
+        action = torch.randint(0, 3, (env.batch_size[0], env.n_uavs), generator=generator)
+        td["agents", "action"] = action.to(env.device)
+        out, td = env.step_and_maybe_reset(td)
+        frames.append(out.clone())
+    return frames
+
+
+def assert_same(frames_a, frames_b):
+    assert len(frames_a) == len(frames_b)
+    for a, b in zip(frames_a, frames_b, strict=True):
+        assert set(a.keys(True, True)) == set(b.keys(True, True))
+        for key in a.keys(include_nested=True, leaves_only=True):
+            assert torch.equal(a[key].cpu(), b[key].cpu()), key
+
+
+# -- seeding -----------------------------------------------------------------------------
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_constructor_seed_equals_set_seed_then_reset(name):
+    config = {"num_envs": 3, "t_limit": 15, **CONFIGS[name]}
+    constructed = UAVSearchEnv(seed=5, **config)
+    preview = {key: value.clone() for key, value in constructed.world.items()}
+    first = trajectory(constructed)
+    reseeded = UAVSearchEnv(seed=5, **config)
+    reseeded.set_seed(5)
+    other = UAVSearchEnv(seed=77, **config)
+    trajectory(other, steps=7)  # any history
+    other.set_seed(5)
+    assert_same(first, trajectory(reseeded))
+    assert_same(first, trajectory(other))
+    # The world that exists before the first reset is the one that reset draws.
+    fresh = UAVSearchEnv(seed=5, **config)
+    fresh.reset()
+    for key, value in preview.items():
+        assert torch.equal(fresh.world[key], value), key
+
+
+def test_construction_still_fails_when_the_spawn_cannot_fit(tmp_path):
+    # 9 UAVs more than rho0 apart do not fit on 6 x 6: only rejection sampling can tell, and
+    # it now runs on the throwaway generator, still at construction.
+    targets = tmp_path / "one.csv"
+    targets.write_text("id,determinate,x,y\n1,true,3,3\n")
+    with pytest.raises(ConfigError, match=r"spawn='random'.*n_uavs=9"):
+        UAVSearchEnv(n_uavs=9, spawn="random", width=6.0, height=6.0, targets_file=str(targets))
+
+
+def test_pettingzoo_constructor_seed_equals_reset_seed():
+    from envs import UAVSearchParallelEnv
+
+    config = {"n_uavs": 3, "spawn": "random", "layout": "shifted"}
+    first, _ = UAVSearchParallelEnv(seed=12, **config).reset()
+    again, _ = UAVSearchParallelEnv(seed=0, **config).reset(seed=12)
+    batched = UAVSearchEnv(num_envs=1, seed=0, **config)
+    batched.set_seed(12)
+    obs = batched.reset()["agents", "observation"][0].numpy()
+    for index, agent in enumerate(sorted(first)):
+        np.testing.assert_array_equal(first[agent], again[agent])
+        np.testing.assert_array_equal(first[agent], obs[index])
