@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl._utils import _make_ordinal_device
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
@@ -32,7 +33,8 @@ class UAVSearchEnv(EnvBase):
 
     Args:
         num_envs: number of independent episodes in the batch (B).
-        device: torch device for all state and outputs.
+        device: torch device for all state and outputs (one with a `torch.Generator`:
+            cpu, cuda; `meta` is refused, see `to`).
         seed: seed of the env's own generator (spawn, targets, target walk); None derives
             one from torch's global RNG. Construction draws nothing from that generator,
             so `UAVSearchEnv(seed=s).reset()` equals `env.set_seed(s); env.reset()`.
@@ -56,7 +58,9 @@ class UAVSearchEnv(EnvBase):
             config.validate()
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
+        device = _make_ordinal_device(torch.device(device))
+        generator = _generator_on(device)  # refuses a device without one, before any work
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.config = config
         listed, determinate = config.load_targets()
         self.listed_targets = listed.to(self.device)
@@ -65,13 +69,13 @@ class UAVSearchEnv(EnvBase):
         self.obs_dim = dynamics.observation_dim(config, self.n_targets)
         self._order = dynamics.teammate_order(self.n_uavs, self.device)
         self._make_specs()
-        self._generator = torch.Generator(device=self.device)
+        self._generator = generator
         self.set_seed(seed)
         # A world must exist before the first reset (set_world, tests). It is drawn from a
         # throwaway generator seeded like the env's, so the episode stream stays untouched,
         # this world equals the one the first reset() draws, and an impossible spawn still
         # fails here, at construction.
-        preview = torch.Generator(device=self.device).manual_seed(self._seed)
+        preview = _generator_on(self.device).manual_seed(self._seed)
         self.world = self._fresh_world(generator=preview)
 
     # -- specs -------------------------------------------------------------------------
@@ -117,12 +121,44 @@ class UAVSearchEnv(EnvBase):
             device=dev,
         )
 
-    # -- seeding -----------------------------------------------------------------------
+    # -- seeding and devices -----------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:  # a fresh seed, as torch.Generator.seed() would pick
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
-        self._seed = int(seed)  # kept to seed the construction-time preview generator
+        self._seed = int(seed)  # kept so that `to` can reseed a generator on a new device
         self._generator.manual_seed(self._seed)
+
+    def to(self, device: str | torch.device) -> UAVSearchEnv:
+        """Move everything (specs, world, listed targets, masks, generator) to `device`.
+
+        The world is moved as it is: running episodes go on where they are. A generator
+        cannot change device, so a new one is made on `device` and seeded with the env's
+        last seed (the constructor's or the last `set_seed`'s). Hence
+        `UAVSearchEnv(seed=s).to(d)` then `reset()` draws exactly what
+        `UAVSearchEnv(seed=s, device=d)` then `reset()` draws; draws made before the move
+        are not carried over (each device type has its own random stream anyway). Call
+        `set_seed` after moving to pick another stream. A device without a
+        `torch.Generator` (e.g. `meta`) raises ValueError and leaves the env unchanged.
+        """
+        device = _make_ordinal_device(torch.device(device))
+        if device == self.device:
+            return self
+        generator = _generator_on(device).manual_seed(self._seed)
+        super().to(device)
+        self.world = {key: value.to(device) for key, value in self.world.items()}
+        self.listed_targets = self.listed_targets.to(device)
+        self.determinate = self.determinate.to(device)
+        self._order = self._order.to(device)
+        self._generator = generator
+        return self
+
+    def cpu(self) -> UAVSearchEnv:
+        return self.to("cpu")
+
+    def cuda(self, device: int | str | torch.device | None = None) -> UAVSearchEnv:
+        if device is None or isinstance(device, int):
+            device = torch.device("cuda", device)
+        return self.to(device)
 
     # -- world state -------------------------------------------------------------------
     def _fresh_world(
@@ -238,3 +274,15 @@ class UAVSearchEnv(EnvBase):
             batch_size=(B,),
             device=self.device,
         )
+
+
+def _generator_on(device: torch.device) -> torch.Generator:
+    """A fresh generator on `device`, or ValueError if that device cannot have one."""
+    try:
+        return torch.Generator(device=device)
+    except RuntimeError as error:
+        raise ValueError(
+            f"UAVSearchEnv cannot run on device {str(device)!r}: every episode is drawn from "
+            f"a torch.Generator, which that device does not provide ({error}); use cpu or "
+            "cuda"
+        ) from None

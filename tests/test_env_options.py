@@ -1,6 +1,8 @@
 """Constructor options of `UAVSearchEnv` and the package surface (SPEC §2.6, v2).
 
 - seeding: construction draws nothing from the episode stream;
+- `.to(device)`: everything moves, the generator is reseeded with the env's last seed;
+  `meta` is refused (it has no generator); a CUDA round trip when CUDA is present;
 """
 
 from __future__ import annotations
@@ -8,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from torchrl.envs.utils import check_env_specs
 
 from envs import ConfigError, UAVSearchEnv
 
@@ -82,3 +85,50 @@ def test_pettingzoo_constructor_seed_equals_reset_seed():
     for index, agent in enumerate(sorted(first)):
         np.testing.assert_array_equal(first[agent], again[agent])
         np.testing.assert_array_equal(first[agent], obs[index])
+
+
+# -- devices -----------------------------------------------------------------------------
+def test_to_the_same_device_is_a_no_op_that_keeps_the_stream():
+    a, b = UAVSearchEnv(seed=3, spawn="random"), UAVSearchEnv(seed=3, spawn="random")
+    a.reset()
+    b.reset()
+    assert a.to("cpu") is a and a.cpu() is a
+    assert_same([a.reset()], [b.reset()])  # the second episode of both: not reseeded
+
+
+def test_meta_device_is_refused_and_the_env_is_left_as_it_was():
+    env = UAVSearchEnv(num_envs=2, seed=0)
+    env.reset()
+    before = {key: value.clone() for key, value in env.world.items()}
+    with pytest.raises(ValueError, match=r"'meta'.*torch.Generator.*cpu or cuda"):
+        env.to("meta")
+    assert env.device == torch.device("cpu")
+    assert env.observation_spec.device == torch.device("cpu")
+    for key, value in env.world.items():
+        assert value.device.type == "cpu" and torch.equal(value, before[key])
+    check_env_specs(env, seed=0)
+    with pytest.raises(ValueError, match=r"'meta'"):
+        UAVSearchEnv(device="meta")
+
+
+CUDA = pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+
+
+@CUDA
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_to_cuda_moves_everything_and_matches_an_env_built_there(name):
+    config = {"num_envs": 4, "t_limit": 15, "obs": "team", **CONFIGS[name]}
+    env = UAVSearchEnv(seed=21, **config).to("cuda")
+    assert env.device.type == "cuda"
+    tensors = [*env.world.values(), env.listed_targets, env.determinate, env._order]
+    assert all(tensor.device.type == "cuda" for tensor in tensors)
+    assert env._generator.device.type == "cuda"
+    assert all(spec.device.type == "cuda" for spec in (env.observation_spec, env.action_spec))
+    built = UAVSearchEnv(seed=21, device="cuda", **config)
+    assert_same(trajectory(env), trajectory(built))
+    check_env_specs(env, seed=0)
+    td = env.rollout(20, break_when_any_done=False)
+    assert td.device.type == "cuda" and td["next", "agents", "reward"].device.type == "cuda"
+    back = env.cpu()
+    assert back.world["positions"].device.type == "cpu" and back._generator.device.type == "cpu"
+    check_env_specs(back, seed=0)
