@@ -100,8 +100,16 @@ class UAVSearchParallelEnv(ParallelEnv):
             raise ValueError(
                 f"render_mode must be None or one of {RENDER_MODES}, got {render_mode!r}"
             )
-        # The inner env validates the config and owns the generator and the world state.
-        self._batched = UAVSearchEnv(num_envs=1, device="cpu", seed=seed, config=config, **kwargs)
+        if "rewards" in kwargs:
+            raise TypeError(
+                "UAVSearchParallelEnv always reports per-UAV rewards; `rewards` is an option "
+                "of UAVSearchEnv only"
+            )
+        # The inner env validates the config and owns the generator and the world state. It
+        # reports both rewards: this view reads the per-UAV one.
+        self._batched = UAVSearchEnv(
+            num_envs=1, device="cpu", seed=seed, config=config, rewards="both", **kwargs
+        )
         self.config: EnvConfig = self._batched.config
         self.render_mode = render_mode
         self.n_targets: int = self._batched.n_targets

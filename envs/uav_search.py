@@ -6,9 +6,11 @@ the specs, seeding and partial resets.
 
 Keys (B = num_envs, n = n_uavs, m = targets):
 - ("agents", "observation") [B, n, obs_dim], ("agents", "action") [B, n] in {0, 1, 2}
-- ("agents", "reward") [B, n, 1] per-UAV reward; "reward" [B, 1] team reward (sum)
+- ("agents", "reward") [B, n, 1] per-UAV reward; "reward" [B, 1] team reward (sum).
+  `rewards="agents"` or `rewards="team"` keeps only one of the two (see `UAVSearchEnv`).
 - "state" [B, 4n + 3m] global state (Eq. 4), for mixers only
-- "done" / "terminated" / "truncated" [B, 1]
+- "done" / "terminated" / "truncated" [B, 1], at the root only, for both rewards: all
+  UAVs of an episode end together. Partial resets read the root "_reset" [B, 1].
 - ("stats", ...) [B, 1] running episode statistics: targets_found, out_of_bounds_steps,
   collisions, episode_length, episode_reward. At a done step they are the episode's.
 """
@@ -22,8 +24,9 @@ from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from envs import dynamics
-from envs.config import EnvConfig
+from envs.config import ConfigError, EnvConfig
 
+REWARD_MODES = ("both", "agents", "team")
 STAT_KEYS = ("targets_found", "out_of_bounds_steps", "collisions", "episode_length")
 WORLD_KEYS = ("positions", "yaw", "targets", "found", "t", *STAT_KEYS[1:], "episode_reward")
 
@@ -40,6 +43,15 @@ class UAVSearchEnv(EnvBase):
             so `UAVSearchEnv(seed=s).reset()` equals `env.set_seed(s); env.reset()`.
         config: an `EnvConfig`; alternatively pass its fields as keyword arguments,
             e.g. `UAVSearchEnv(num_envs=64, n_uavs=5, obs="team")`.
+        rewards: which reward keys the env reports (the dynamics are the same):
+            - "both" (default): ("agents", "reward") [B, n, 1] and "reward" [B, 1];
+            - "agents": only ("agents", "reward"), for per-group consumers (BenchMARL
+              style) that expect one reward per group;
+            - "team": only the team reward "reward" [B, 1] (sum over UAVs).
+
+    Done keys are "done" / "terminated" / "truncated" [B, 1] at the root in every mode, so
+    `env.reset_keys == ["_reset"]`; a consumer that wants them per agent expands them to
+    [B, n, 1] itself. `env.reward_keys` lists the reward keys of the chosen mode.
     """
 
     def __init__(
@@ -48,6 +60,7 @@ class UAVSearchEnv(EnvBase):
         device: str | torch.device = "cpu",
         seed: int | None = None,
         config: EnvConfig | None = None,
+        rewards: str = "both",
         **kwargs,
     ):
         if config is None:
@@ -58,10 +71,13 @@ class UAVSearchEnv(EnvBase):
             config.validate()
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if rewards not in REWARD_MODES:
+            raise ConfigError(f"rewards must be one of {REWARD_MODES}, got {rewards!r}")
         device = _make_ordinal_device(torch.device(device))
         generator = _generator_on(device)  # refuses a device without one, before any work
         super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.config = config
+        self.rewards = rewards
         listed, determinate = config.load_targets()
         self.listed_targets = listed.to(self.device)
         self.determinate = determinate.to(self.device)
@@ -106,12 +122,14 @@ class UAVSearchEnv(EnvBase):
             shape=(B,),
             device=dev,
         )
-        self.reward_spec = Composite(
-            agents=Composite(reward=Unbounded((B, n, 1), device=dev), shape=(B, n), device=dev),
-            reward=Unbounded((B, 1), device=dev),
-            shape=(B,),
-            device=dev,
-        )
+        rewards = {}
+        if self.rewards in ("both", "agents"):
+            rewards["agents"] = Composite(
+                reward=Unbounded((B, n, 1), device=dev), shape=(B, n), device=dev
+            )
+        if self.rewards in ("both", "team"):
+            rewards["reward"] = Unbounded((B, 1), device=dev)
+        self.reward_spec = Composite(rewards, shape=(B,), device=dev)
         flag = {"n": 2, "shape": (B, 1), "dtype": torch.bool, "device": dev}
         self.done_spec = Composite(
             done=Categorical(**flag),
@@ -235,8 +253,10 @@ class UAVSearchEnv(EnvBase):
         out = self._observation(
             done=terminated | truncated, terminated=terminated, in_range=outcome.in_range
         )
-        out.set(("agents", "reward"), outcome.agent_reward.unsqueeze(-1))
-        out.set("reward", team_reward.unsqueeze(-1))
+        if self.rewards != "team":
+            out.set(("agents", "reward"), outcome.agent_reward.unsqueeze(-1))
+        if self.rewards != "agents":
+            out.set("reward", team_reward.unsqueeze(-1))
         return out
 
     def _observation(

@@ -3,6 +3,7 @@
 - seeding: construction draws nothing from the episode stream;
 - `.to(device)`: everything moves, the generator is reseeded with the env's last seed;
   `meta` is refused (it has no generator); a CUDA round trip when CUDA is present;
+- `rewards=`: "both" | "agents" | "team", each passing `check_env_specs`;
 """
 
 from __future__ import annotations
@@ -10,9 +11,11 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from tensordict import TensorDict
 from torchrl.envs.utils import check_env_specs
 
 from envs import ConfigError, UAVSearchEnv
+from envs.uav_search import REWARD_MODES
 
 CONFIGS = {
     "corner": {},
@@ -132,3 +135,48 @@ def test_to_cuda_moves_everything_and_matches_an_env_built_there(name):
     back = env.cpu()
     assert back.world["positions"].device.type == "cpu" and back._generator.device.type == "cpu"
     check_env_specs(back, seed=0)
+
+
+# -- reward keys -------------------------------------------------------------------------
+@pytest.mark.parametrize("rewards", REWARD_MODES)
+def test_reward_modes(rewards):
+    env = UAVSearchEnv(num_envs=3, n_uavs=4, spawn="random", seed=2, rewards=rewards)
+    check_env_specs(env, seed=0)
+    expected = {
+        "both": {"reward", ("agents", "reward")},
+        "agents": {("agents", "reward")},
+        "team": {"reward"},
+    }[rewards]
+    assert set(env.reward_keys) == expected
+    assert env.done_keys == ["done", "terminated", "truncated"]
+    assert env.reset_keys == ["_reset"]
+    env.set_seed(2)  # check_env_specs reseeded it
+    frames = trajectory(env, steps=60)
+    reference = trajectory(UAVSearchEnv(num_envs=3, n_uavs=4, spawn="random", seed=2), steps=60)
+    for got, want in zip(frames[1:], reference[1:], strict=True):
+        nxt = got["next"]
+        assert set(nxt.keys(True, True)) & {"reward", ("agents", "reward")} == expected
+        for key in expected:  # the same numbers as the default mode
+            assert torch.equal(nxt[key], want["next", key])
+        assert torch.equal(nxt["done"], want["next", "done"])
+
+
+def test_bad_rewards_mode_names_the_option():
+    with pytest.raises(ConfigError, match=r"rewards must be one of.*both.*agents.*team.*'per'"):
+        UAVSearchEnv(rewards="per")
+
+
+def test_pettingzoo_view_always_uses_both_rewards():
+    from envs import UAVSearchParallelEnv
+
+    env = UAVSearchParallelEnv(n_uavs=2, seed=0)
+    assert env.batched_env.rewards == "both"
+    with pytest.raises(TypeError, match="rewards"):
+        UAVSearchParallelEnv(rewards="team")
+
+
+def test_partial_reset_with_team_rewards_only():
+    env = UAVSearchEnv(num_envs=2, seed=0, rewards="team")
+    env.reset()
+    env.reset(TensorDict({"_reset": torch.tensor([[True], [False]])}, batch_size=(2,)))
+    assert env.world["t"].tolist() == [0, 0]
