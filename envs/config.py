@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import csv
 import math
+import re
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
@@ -17,6 +18,12 @@ import torch
 
 SPAWN_MODES = ("corner", "edge", "random")
 OBS_PRESETS = ("paper", "local", "team")
+LAYOUTS = ("fixed", "shifted", "uniform")
+# A shifted layout keeps every listed position at least this far inside each map edge.
+SHIFT_MARGIN = 1.0
+SHIFT_TOLERANCE = 1e-4
+# The scenario label becomes a folder name: keep it to characters safe on every filesystem.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9_-]+")
 CORNER_COLUMNS = 12
 CORNER_SPACING = 4.0
 CORNER_MARGIN = 2.0
@@ -32,7 +39,7 @@ class EnvConfig:
     """Every parameter of the search environment, named as in SPEC §2."""
 
     name: str = "custom"
-    """Scenario label (conf/env/<name>.yaml sets it); names folders and table rows only."""
+    """Scenario label (letters, digits, _ and -); names output folders, never changes dynamics."""
     n_uavs: int = 3
     """Number of UAVs (the paper uses 3, 4 and 5)."""
     width: float = 50.0
@@ -59,6 +66,8 @@ class EnvConfig:
     """Initial placement: corner | edge | random."""
     targets_file: str = ""
     """CSV with header id,determinate,x,y; empty means the paper's Table 3 (shipped)."""
+    layout: str = "fixed"
+    """Target layout per episode: fixed (as listed) | shifted (one random offset) | uniform."""
     target_jitter: float = 2.0
     """Indeterminate targets move by U(-jitter, +jitter) per axis at every reset."""
     target_speed: float = 0.0
@@ -104,6 +113,13 @@ class EnvConfig:
             raise ConfigError(f"spawn must be one of {SPAWN_MODES}, got {self.spawn!r}")
         if self.obs not in OBS_PRESETS:
             raise ConfigError(f"obs must be one of {OBS_PRESETS}, got {self.obs!r}")
+        if self.layout not in LAYOUTS:
+            raise ConfigError(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
+        if not isinstance(self.name, str) or not NAME_PATTERN.fullmatch(self.name):
+            raise ConfigError(
+                "name must be a non-empty string of letters, digits, '_' and '-' (it becomes "
+                f"a folder name), got {self.name!r}"
+            )
         if self.spawn == "corner":
             rows = math.ceil(self.n_uavs / CORNER_COLUMNS)
             max_x = CORNER_MARGIN + CORNER_SPACING * (min(self.n_uavs, CORNER_COLUMNS) - 1)
@@ -139,7 +155,12 @@ class EnvConfig:
         else:
             path = Path(DEFAULT_TARGETS_FILE)
             text = resources.files("envs.data").joinpath(DEFAULT_TARGETS_FILE).read_text()
-        return parse_targets(text, source=str(path), width=self.width, height=self.height)
+        positions, determinate = parse_targets(
+            text, source=str(path), width=self.width, height=self.height
+        )
+        if self.layout == "shifted":
+            check_shift_fits(positions, self.width, self.height, source=str(path))
+        return positions, determinate
 
     @classmethod
     def from_kwargs(cls, **kwargs) -> EnvConfig:
@@ -170,6 +191,26 @@ def _corner_capacity(width: float, height: float) -> int:
     if columns <= 0 or rows <= 0:
         return 0
     return columns if columns < CORNER_COLUMNS else CORNER_COLUMNS * rows
+
+
+def check_shift_fits(positions: torch.Tensor, width: float, height: float, *, source: str) -> None:
+    """Raise ConfigError if no translation puts every listed target in the shift window.
+
+    The window is [SHIFT_MARGIN, width - SHIFT_MARGIN] x [SHIFT_MARGIN, height - SHIFT_MARGIN];
+    a translation exists exactly when the layout's bounding box is no larger than it. The
+    positions are float32, so a box that fits in decimal may exceed the room by rounding:
+    SHIFT_TOLERANCE absorbs that (the offsets then stay within it of the window).
+    """
+    span_x, span_y = (positions.amax(dim=0) - positions.amin(dim=0)).tolist()
+    room_x, room_y = width - 2 * SHIFT_MARGIN, height - 2 * SHIFT_MARGIN
+    if span_x > room_x + SHIFT_TOLERANCE or span_y > room_y + SHIFT_TOLERANCE:
+        raise ConfigError(
+            f"layout='shifted' needs the targets of {source!r} (bounding box {span_x:g} x "
+            f"{span_y:g}) to fit inside [{SHIFT_MARGIN:g}, {width - SHIFT_MARGIN:g}] x "
+            f"[{SHIFT_MARGIN:g}, {height - SHIFT_MARGIN:g}] (at most {max(room_x, 0):g} x "
+            f"{max(room_y, 0):g}); use layout='fixed' or layout='uniform', a smaller layout "
+            "or a larger map"
+        )
 
 
 _TRUE = {"true", "1", "yes"}

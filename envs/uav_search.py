@@ -6,9 +6,11 @@ the specs, seeding and partial resets.
 
 Keys (B = num_envs, n = n_uavs, m = targets):
 - ("agents", "observation") [B, n, obs_dim], ("agents", "action") [B, n] in {0, 1, 2}
-- ("agents", "reward") [B, n, 1] per-UAV reward; "reward" [B, 1] team reward (sum)
+- ("agents", "reward") [B, n, 1] per-UAV reward; "reward" [B, 1] team reward (sum).
+  `rewards="agents"` or `rewards="team"` keeps only one of the two (see `UAVSearchEnv`).
 - "state" [B, 4n + 3m] global state (Eq. 4), for mixers only
-- "done" / "terminated" / "truncated" [B, 1]
+- "done" / "terminated" / "truncated" [B, 1], at the root only, for both rewards: all
+  UAVs of an episode end together. Partial resets read the root "_reset" [B, 1].
 - ("stats", ...) [B, 1] running episode statistics: targets_found, out_of_bounds_steps,
   collisions, episode_length, episode_reward. At a done step they are the episode's.
 """
@@ -17,12 +19,14 @@ from __future__ import annotations
 
 import torch
 from tensordict import TensorDict, TensorDictBase
+from torchrl._utils import _make_ordinal_device
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
 from envs import dynamics
-from envs.config import EnvConfig
+from envs.config import ConfigError, EnvConfig
 
+REWARD_MODES = ("both", "agents", "team")
 STAT_KEYS = ("targets_found", "out_of_bounds_steps", "collisions", "episode_length")
 WORLD_KEYS = ("positions", "yaw", "targets", "found", "t", *STAT_KEYS[1:], "episode_reward")
 
@@ -32,10 +36,22 @@ class UAVSearchEnv(EnvBase):
 
     Args:
         num_envs: number of independent episodes in the batch (B).
-        device: torch device for all state and outputs.
-        seed: seed of the env's own generator (spawn, jitter, target walk).
+        device: torch device for all state and outputs (one with a `torch.Generator`:
+            cpu, cuda; `meta` is refused, see `to`).
+        seed: seed of the env's own generator (spawn, targets, target walk); None derives
+            one from torch's global RNG. Construction draws nothing from that generator,
+            so `UAVSearchEnv(seed=s).reset()` equals `env.set_seed(s); env.reset()`.
         config: an `EnvConfig`; alternatively pass its fields as keyword arguments,
             e.g. `UAVSearchEnv(num_envs=64, n_uavs=5, obs="team")`.
+        rewards: which reward keys the env reports (the dynamics are the same):
+            - "both" (default): ("agents", "reward") [B, n, 1] and "reward" [B, 1];
+            - "agents": only ("agents", "reward"), for per-group consumers (BenchMARL
+              style) that expect one reward per group;
+            - "team": only the team reward "reward" [B, 1] (sum over UAVs).
+
+    Done keys are "done" / "terminated" / "truncated" [B, 1] at the root in every mode, so
+    `env.reset_keys == ["_reset"]`; a consumer that wants them per agent expands them to
+    [B, n, 1] itself. `env.reward_keys` lists the reward keys of the chosen mode.
     """
 
     def __init__(
@@ -44,6 +60,7 @@ class UAVSearchEnv(EnvBase):
         device: str | torch.device = "cpu",
         seed: int | None = None,
         config: EnvConfig | None = None,
+        rewards: str = "both",
         **kwargs,
     ):
         if config is None:
@@ -54,8 +71,13 @@ class UAVSearchEnv(EnvBase):
             config.validate()
         if not isinstance(num_envs, int) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
-        super().__init__(device=torch.device(device), batch_size=torch.Size([num_envs]))
+        if rewards not in REWARD_MODES:
+            raise ConfigError(f"rewards must be one of {REWARD_MODES}, got {rewards!r}")
+        device = _make_ordinal_device(torch.device(device))
+        generator = _generator_on(device)  # refuses a device without one, before any work
+        super().__init__(device=device, batch_size=torch.Size([num_envs]))
         self.config = config
+        self.rewards = rewards
         listed, determinate = config.load_targets()
         self.listed_targets = listed.to(self.device)
         self.determinate = determinate.to(self.device)
@@ -63,11 +85,14 @@ class UAVSearchEnv(EnvBase):
         self.obs_dim = dynamics.observation_dim(config, self.n_targets)
         self._order = dynamics.teammate_order(self.n_uavs, self.device)
         self._make_specs()
-        if seed is None:  # derive from torch's global RNG so torch.manual_seed governs it
-            seed = int(torch.empty((), dtype=torch.int64).random_().item())
-        self._generator = torch.Generator(device=self.device)
+        self._generator = generator
         self.set_seed(seed)
-        self.world = self._fresh_world()  # fails here, at construction, if spawn cannot fit
+        # A world must exist before the first reset (set_world, tests). It is drawn from a
+        # throwaway generator seeded like the env's, so the episode stream stays untouched,
+        # this world equals the one the first reset() draws, and an impossible spawn still
+        # fails here, at construction.
+        preview = _generator_on(self.device).manual_seed(self._seed)
+        self.world = self._fresh_world(generator=preview)
 
     # -- specs -------------------------------------------------------------------------
     def _make_specs(self) -> None:
@@ -97,12 +122,14 @@ class UAVSearchEnv(EnvBase):
             shape=(B,),
             device=dev,
         )
-        self.reward_spec = Composite(
-            agents=Composite(reward=Unbounded((B, n, 1), device=dev), shape=(B, n), device=dev),
-            reward=Unbounded((B, 1), device=dev),
-            shape=(B,),
-            device=dev,
-        )
+        rewards = {}
+        if self.rewards in ("both", "agents"):
+            rewards["agents"] = Composite(
+                reward=Unbounded((B, n, 1), device=dev), shape=(B, n), device=dev
+            )
+        if self.rewards in ("both", "team"):
+            rewards["reward"] = Unbounded((B, 1), device=dev)
+        self.reward_spec = Composite(rewards, shape=(B,), device=dev)
         flag = {"n": 2, "shape": (B, 1), "dtype": torch.bool, "device": dev}
         self.done_spec = Composite(
             done=Categorical(**flag),
@@ -112,18 +139,54 @@ class UAVSearchEnv(EnvBase):
             device=dev,
         )
 
-    # -- seeding -----------------------------------------------------------------------
+    # -- seeding and devices -----------------------------------------------------------
     def _set_seed(self, seed: int | None) -> None:
         if seed is None:  # a fresh seed, as torch.Generator.seed() would pick
             seed = int(torch.empty((), dtype=torch.int64).random_().item())
-        self._generator.manual_seed(int(seed))
+        self._seed = int(seed)  # kept so that `to` can reseed a generator on a new device
+        self._generator.manual_seed(self._seed)
+
+    def to(self, device: str | torch.device) -> UAVSearchEnv:
+        """Move everything (specs, world, listed targets, masks, generator) to `device`.
+
+        The world is moved as it is: running episodes go on where they are. A generator
+        cannot change device, so a new one is made on `device` and seeded with the env's
+        last seed (the constructor's or the last `set_seed`'s). Hence
+        `UAVSearchEnv(seed=s).to(d)` then `reset()` draws exactly what
+        `UAVSearchEnv(seed=s, device=d)` then `reset()` draws; draws made before the move
+        are not carried over (each device type has its own random stream anyway). Call
+        `set_seed` after moving to pick another stream. A device without a
+        `torch.Generator` (e.g. `meta`) raises ValueError and leaves the env unchanged.
+        """
+        device = _make_ordinal_device(torch.device(device))
+        if device == self.device:
+            return self
+        generator = _generator_on(device).manual_seed(self._seed)
+        super().to(device)
+        self.world = {key: value.to(device) for key, value in self.world.items()}
+        self.listed_targets = self.listed_targets.to(device)
+        self.determinate = self.determinate.to(device)
+        self._order = self._order.to(device)
+        self._generator = generator
+        return self
+
+    def cpu(self) -> UAVSearchEnv:
+        return self.to("cpu")
+
+    def cuda(self, device: int | str | torch.device | None = None) -> UAVSearchEnv:
+        if device is None or isinstance(device, int):
+            device = torch.device("cuda", device)
+        return self.to(device)
 
     # -- world state -------------------------------------------------------------------
-    def _fresh_world(self, batch: int | None = None) -> dict[str, torch.Tensor]:
+    def _fresh_world(
+        self, batch: int | None = None, generator: torch.Generator | None = None
+    ) -> dict[str, torch.Tensor]:
         batch = self.batch_size[0] if batch is None else batch
-        positions, yaw = dynamics.spawn(self.config, batch, self._generator, self.device)
+        generator = self._generator if generator is None else generator
+        positions, yaw = dynamics.spawn(self.config, batch, generator, self.device)
         targets = dynamics.place_targets(
-            self.listed_targets, self.determinate, self.config, batch, self._generator
+            self.listed_targets, self.determinate, self.config, batch, generator
         )
         zeros = torch.zeros(batch, dtype=torch.int64, device=self.device)
         return {
@@ -190,8 +253,10 @@ class UAVSearchEnv(EnvBase):
         out = self._observation(
             done=terminated | truncated, terminated=terminated, in_range=outcome.in_range
         )
-        out.set(("agents", "reward"), outcome.agent_reward.unsqueeze(-1))
-        out.set("reward", team_reward.unsqueeze(-1))
+        if self.rewards != "team":
+            out.set(("agents", "reward"), outcome.agent_reward.unsqueeze(-1))
+        if self.rewards != "agents":
+            out.set("reward", team_reward.unsqueeze(-1))
         return out
 
     def _observation(
@@ -229,3 +294,15 @@ class UAVSearchEnv(EnvBase):
             batch_size=(B,),
             device=self.device,
         )
+
+
+def _generator_on(device: torch.device) -> torch.Generator:
+    """A fresh generator on `device`, or ValueError if that device cannot have one."""
+    try:
+        return torch.Generator(device=device)
+    except RuntimeError as error:
+        raise ValueError(
+            f"UAVSearchEnv cannot run on device {str(device)!r}: every episode is drawn from "
+            f"a torch.Generator, which that device does not provide ({error}); use cpu or "
+            "cuda"
+        ) from None
