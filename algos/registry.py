@@ -7,11 +7,13 @@ from algos.dqn import DQN, DoubleDQN, DuelingDQN
 from algos.mixers import QMIX, VDN
 from algos.podqn import PODQN
 from algos.random_policy import Random
+from algos.references import KeepYaw, Lawnmower, PriorSeek
 
 ALGORITHMS: dict[str, type[Algorithm]] = {
-    cls.name: cls for cls in (Random, DQN, DoubleDQN, DuelingDQN, VDN, QMIX, PODQN)
+    cls.name: cls
+    for cls in (Random, DQN, DoubleDQN, DuelingDQN, VDN, QMIX, PODQN, KeepYaw, PriorSeek, Lawnmower)
 }
-"""In the paper's column order (Table 4)."""
+"""In the paper's column order (Table 4), then the reference policies of SPEC §6."""
 
 DISPLAY_NAMES = {
     "random": "Random",

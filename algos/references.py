@@ -1,0 +1,269 @@
+"""Reference policies (SPEC §6): registry entries that do not learn.
+
+They anchor every table: `keep_yaw` (the constant action that solves the paper's corner
+scenario), `prior_seek` (fly to the listed targets' centroid: what a perfect prior buys)
+and `lawnmower` (sweep the map in strips: coverage without a prior).
+
+Each reads ONLY what SPEC §6 allows: the UAV's own reading (the first 5 features of every
+observation preset: x/width, y/height, cos yaw, sin yaw, count/m; the count is never
+used), the UAV's index (its position in the agent dim), the env config and the targets
+file's LISTED positions (`EnvConfig.load_targets`, the prior), never the episode's
+actual targets. Every actor is fully batched: observations `[*, n, obs_dim]` with any
+leading shape, on any device, no Python loop over envs or UAVs.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import ClassVar
+
+import torch
+from tensordict import TensorDictBase
+from tensordict.nn import TensorDictModuleBase
+from torchrl.data import Composite, Unbounded
+from torchrl.envs import InitTracker, TensorDictPrimer, Transform
+
+from algos.base import ACTION_KEY, Algorithm
+from algos.networks import OBS_KEY
+from envs.dynamics import YAW_STEP, wrap_angle
+
+KEEP, TURN_LEFT, TURN_RIGHT = 0, 1, 2  # +10 deg is counter-clockwise (envs.dynamics)
+KEEP_TOLERANCE = math.radians(5.0)
+"""Keep the yaw when the bearing to the goal is within this (half a turn step)."""
+SEEK_RADIUS = 3.0
+"""prior_seek: goal i lies this far from the listed centroid, at angle 2*pi*i/n."""
+ORBIT_RADIUS = 2.0
+"""prior_seek: within this distance of its goal a UAV turns +10 deg every step."""
+WAYPOINT_KEY = ("agents", "waypoint")
+"""lawnmower memory: how many waypoints the UAV has reached this episode `[*, n]`."""
+START_KEY = ("agents", "sweep_start")
+"""lawnmower memory: which sweep corner it started from (2*lane_side + end) `[*, n]`."""
+IS_INIT_KEY = "is_init"
+
+
+def own_pose(observation: torch.Tensor, width: float, height: float):
+    """Position `[*, n, 2]` and yaw `[*, n]` from the UAV's own reading (features 0..3)."""
+    scale = torch.tensor([width, height], dtype=observation.dtype, device=observation.device)
+    position = observation[..., :2] * scale
+    yaw = torch.atan2(observation[..., 3], observation[..., 2])
+    return position, yaw
+
+
+def steer(position: torch.Tensor, yaw: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    """The action `[*, n]` whose new yaw is closest to the bearing to `goal` `[*, n, 2]`.
+
+    Keep the yaw when the bearing is within 5 degrees (then no turn gets closer), else
+    turn 10 degrees towards it: +10 (action 1) when the goal is counter-clockwise.
+    """
+    delta = goal - position
+    error = wrap_angle(torch.atan2(delta[..., 1], delta[..., 0]) - yaw)
+    turn = torch.where(error > 0, TURN_LEFT, TURN_RIGHT)
+    return torch.where(error.abs() <= KEEP_TOLERANCE, KEEP, turn)
+
+
+class ReferenceActor(TensorDictModuleBase):
+    """Base of the reference actors: observation in, ("agents", "action") out."""
+
+    def __init__(self, width: float, height: float):
+        super().__init__()
+        self.width, self.height = float(width), float(height)
+        self.in_keys = [OBS_KEY]
+        self.out_keys = [ACTION_KEY]
+
+    def pose(self, tensordict: TensorDictBase):
+        return own_pose(tensordict.get(OBS_KEY), self.width, self.height)
+
+
+class KeepYawActor(ReferenceActor):
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        observation = tensordict.get(OBS_KEY)
+        action = torch.zeros(observation.shape[:-1], dtype=torch.int64, device=observation.device)
+        tensordict.set(ACTION_KEY, action)
+        return tensordict
+
+
+class PriorSeekActor(ReferenceActor):
+    """UAV i flies to its goal on a 3-unit circle around the listed centroid, then orbits."""
+
+    def __init__(self, goals: torch.Tensor, width: float, height: float):
+        super().__init__(width, height)
+        self.register_buffer("goals", goals)  # [n, 2]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        position, yaw = self.pose(tensordict)
+        goal = self.goals.to(position)
+        action = steer(position, yaw, goal)
+        near = torch.linalg.vector_norm(goal - position, dim=-1) < ORBIT_RADIUS
+        tensordict.set(ACTION_KEY, torch.where(near, TURN_LEFT, action))
+        return tensordict
+
+
+def prior_seek_goals(listed: torch.Tensor, n: int) -> torch.Tensor:
+    """Goal of every UAV `[n, 2]`: SEEK_RADIUS from the listed centroid at angle 2*pi*i/n."""
+    angle = 2 * math.pi * torch.arange(n, dtype=torch.float32) / n
+    ring = SEEK_RADIUS * torch.stack((torch.cos(angle), torch.sin(angle)), dim=-1)
+    return listed.to(torch.float32).mean(dim=0) + ring
+
+
+def turning_radius(speed: float) -> float:
+    """Circumradius of the polygon flown at one +10 deg turn per step: ~5.74 at speed 1."""
+    return speed / (2 * math.sin(YAW_STEP / 2))
+
+
+class LawnmowerActor(ReferenceActor):
+    """Boustrophedon sweep of strip i by UAV i, with a waypoint counter as memory.
+
+    Waypoints are the lane ends `(lane_x, margin)` and `(lane_x, height - margin)`. At
+    episode start (`is_init`, or no memory in the input) a UAV picks the sweep corner
+    (first or last lane, bottom or top end) nearest to it and resets its counter; it
+    then flies lane after lane, alternating ends, and sweeps back in reverse lane order
+    after the last lane (a single lane is flown end to end and back). A waypoint counts
+    as reached within `accept_radius`, larger than the turning radius: pursuit of a
+    point inside the turning circle circles it forever, but passes within the turning
+    radius of it on every turn.
+
+    Reads `("agents", "waypoint")` and `("agents", "sweep_start")` `[*, n]` and writes
+    their next values under `("next", ...)`, like a recurrent state, so TorchRL's
+    collector and `env.rollout` carry them (see `Lawnmower.env_transforms`).
+    """
+
+    def __init__(
+        self, lanes: torch.Tensor, ends: torch.Tensor, accept_radius: float, width, height
+    ):
+        super().__init__(width, height)
+        self.register_buffer("lanes", lanes)  # [n, k] lane x-centres of each UAV's strip
+        self.register_buffer("ends", ends)  # [2] lane-end y: bottom, top
+        self.accept_radius = float(accept_radius)
+        self.n_lanes = lanes.shape[-1]
+        self.in_keys = [OBS_KEY, IS_INIT_KEY, WAYPOINT_KEY, START_KEY]
+        self.out_keys = [ACTION_KEY, ("next", *WAYPOINT_KEY), ("next", *START_KEY)]
+
+    @property
+    def period(self) -> int:
+        """Waypoints before the sweep pattern repeats (the counter is kept modulo this)."""
+        return 2 if self.n_lanes == 1 else 4 * (self.n_lanes - 1)
+
+    def waypoint(self, counter: torch.Tensor, start: torch.Tensor) -> torch.Tensor:
+        """Waypoint `[*, n, 2]` number `counter` of a sweep begun at corner `start`."""
+        k = self.n_lanes
+        lane_side, first_end = start // 2, start % 2
+        if k == 1:
+            lane = torch.zeros_like(counter)
+            end = first_end ^ (counter % 2)
+        else:
+            visit, phase = counter // 2, counter % 2  # lane visit; entry (0) or exit (1)
+            cycle = visit % (2 * (k - 1))  # triangle wave 0, 1, .., k-1, .., 1, 0, 1, ..
+            lane = torch.where(cycle < k, cycle, 2 * (k - 1) - cycle)
+            lane = torch.where(lane_side == 1, k - 1 - lane, lane)
+            # A visit enters at the end where the previous one left: ends alternate.
+            end = first_end ^ ((visit + phase) % 2)
+        lanes = self.lanes.to(counter.device).expand(*counter.shape, k)
+        x = lanes.gather(-1, lane.unsqueeze(-1)).squeeze(-1)
+        return torch.stack((x, self.ends.to(counter.device)[end]), dim=-1)
+
+    def nearest_start(self, position: torch.Tensor) -> torch.Tensor:
+        """Sweep corner `[*, n]` nearest to each UAV: 2*lane_side + end."""
+        lanes, ends = self.lanes.to(position), self.ends.to(position)
+        x = torch.stack((lanes[:, 0], lanes[:, -1]), dim=-1).repeat_interleave(2, dim=-1)
+        y = ends.repeat(2).expand_as(x)
+        corners = torch.stack((x, y), dim=-1)  # [n, 4, 2]: first/last lane x bottom/top
+        distance = torch.linalg.vector_norm(position.unsqueeze(-2) - corners, dim=-1)
+        return distance.argmin(dim=-1)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        position, yaw = self.pose(tensordict)
+        lead = yaw.shape  # [*, n]
+        counter = tensordict.get(WAYPOINT_KEY, None)
+        start = tensordict.get(START_KEY, None)
+        if counter is None or start is None:  # no memory given: every row starts afresh
+            fresh = torch.ones(lead, dtype=torch.bool, device=yaw.device)
+            counter = start = torch.zeros(lead, dtype=torch.int64, device=yaw.device)
+        else:
+            is_init = tensordict.get(IS_INIT_KEY, None)
+            if is_init is None:
+                fresh = torch.zeros(lead, dtype=torch.bool, device=yaw.device)
+            else:  # [*, 1] at the env's batch shape -> one flag per UAV
+                fresh = is_init.reshape(*lead[:-1], 1).expand(lead)
+        counter = torch.where(fresh, 0, counter.long())
+        start = torch.where(fresh, self.nearest_start(position), start.long())
+        goal = self.waypoint(counter, start).to(position)
+        reached = torch.linalg.vector_norm(goal - position, dim=-1) < self.accept_radius
+        counter = torch.where(reached, (counter + 1) % self.period, counter)
+        goal = self.waypoint(counter, start).to(position)
+        tensordict.set(ACTION_KEY, steer(position, yaw, goal))
+        tensordict.set(("next", *WAYPOINT_KEY), counter)
+        tensordict.set(("next", *START_KEY), start)
+        return tensordict
+
+
+def lawnmower_plan(config, n: int) -> tuple[torch.Tensor, torch.Tensor, float]:
+    """(lane x-centres `[n, k]`, lane-end y `[2]`, accept radius) for the env config.
+
+    - Strip i is `[i*w/n, (i+1)*w/n]`; it gets `k = max(1, round(w / n / (2*r)))` lanes
+      (r = sensor_range), evenly spaced, so lanes are as close to 2r apart as a whole
+      number of lanes allows (50 x 50, r = 7.5: 1 lane per strip for n = 3, 4, 5).
+    - Lane ends sit `margin = min(r / 2, h / 4)` from the bottom and top edges: a UAV
+      turning there (radius ~5.7, starting accept_radius before the end) stays inside the
+      map and still sees targets on the edge.
+    - accept_radius = turning radius + speed / 2 (~6.2 at speed 1).
+    """
+    r, width, height = config.sensor_range, config.width, config.height
+    strip = width / n
+    k = max(1, round(strip / (2 * r)))
+    offsets = (torch.arange(k, dtype=torch.float32) + 0.5) * strip / k
+    lanes = torch.arange(n, dtype=torch.float32).unsqueeze(-1) * strip + offsets
+    margin = min(r / 2, height / 4)
+    ends = torch.tensor([margin, height - margin], dtype=torch.float32)
+    return lanes, ends, turning_radius(config.speed) + config.speed / 2
+
+
+class ReferencePolicy(Algorithm):
+    """A registry entry that does not learn: no network, no exploration, no loss."""
+
+    learns = False
+    reference: ClassVar[bool] = True
+    """A hand-written reference of SPEC §6, not a method under test."""
+
+    def __init__(self, config, env):
+        super().__init__(config, env)
+        self.env_config = env.config
+        listed, _ = env.config.load_targets()  # the prior: listed positions only
+        self.listed_targets = listed
+
+    def make_network(self):
+        raise TypeError(f"the {self.name} reference policy has no network")
+
+
+class KeepYaw(ReferencePolicy):
+    name = "keep_yaw"
+
+    def make_actor(self):
+        return KeepYawActor(self.env_config.width, self.env_config.height)
+
+
+class PriorSeek(ReferencePolicy):
+    name = "prior_seek"
+
+    def make_actor(self):
+        goals = prior_seek_goals(self.listed_targets, self.n_agents)
+        return PriorSeekActor(goals, self.env_config.width, self.env_config.height)
+
+
+class Lawnmower(ReferencePolicy):
+    name = "lawnmower"
+
+    def make_actor(self):
+        lanes, ends, accept = lawnmower_plan(self.env_config, self.n_agents)
+        return LawnmowerActor(lanes, ends, accept, self.env_config.width, self.env_config.height)
+
+    def env_transforms(self) -> list[Transform]:
+        """Episode-start flags and the per-UAV sweep memory, reset to 0 at every reset."""
+        counter = Unbounded((self.n_agents,), dtype=torch.int64)
+        memory = {WAYPOINT_KEY[-1]: counter, START_KEY[-1]: counter.clone()}
+        primer = TensorDictPrimer(
+            Composite({"agents": Composite(memory, shape=(self.n_agents,))}), expand_specs=True
+        )
+        return [InitTracker(), primer]
+
+
+REFERENCE_POLICIES = (KeepYaw, PriorSeek, Lawnmower)

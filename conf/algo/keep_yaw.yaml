@@ -1,0 +1,4 @@
+# Reference policy (SPEC §6): always action 0, keep the yaw (no network, no learning).
+defaults:
+  - algo_schema
+name: keep_yaw

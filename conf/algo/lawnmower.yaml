@@ -1,0 +1,4 @@
+# Reference policy (SPEC §6): UAV i sweeps vertical strip i in lanes ~2*sensor_range apart (no learning).
+defaults:
+  - algo_schema
+name: lawnmower
