@@ -18,8 +18,10 @@ COMPARABILITY_NOTE: Final[str] = (
     "reward magnitudes the paper does not give (SPEC §5)."
 )
 
-ALGOS: Final[tuple[str, ...]] = tuple(ALGORITHMS)
-"""Algorithm ids in the paper's column order."""
+ALGOS: Final[tuple[str, ...]] = tuple(
+    name for name, cls in ALGORITHMS.items() if not getattr(cls, "reference", False)
+)
+"""Algorithm ids in the paper's column order (the registry without SPEC §6's references)."""
 
 DISPLAY_NAMES: Final = MappingProxyType(dict(REGISTRY_DISPLAY_NAMES))
 """Column titles, from the algorithm registry."""

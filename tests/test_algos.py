@@ -29,6 +29,7 @@ def build(name: str, n_uavs: int = 3, num_envs: int = 4, **env_kwargs):
 def test_registry_is_the_papers_seven_in_table_order():
     assert list(ALGORITHMS) == [
         "random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn",
+        "keep_yaw", "prior_seek", "lawnmower",  # SPEC §6 reference policies, after the paper's
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"algo\.name must be one of .*podqn"):
         get_algorithm("ppo")

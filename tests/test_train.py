@@ -15,7 +15,7 @@ from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
 import algos.trainer as trainer
-from algos import ALGORITHMS
+from algos import ALGORITHMS, get_algorithm
 from algos.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS
 from tests.conftest import compose_config
 
@@ -48,7 +48,7 @@ def test_smoke_budget_runs_end_to_end_and_writes_outputs(algo, n_uavs, tmp_path)
     assert all(0 <= float(row["targets_found"]) <= 15 for row in evals)
     train_rows = read_csv(tmp_path / "train.csv")
     assert tuple(train_rows[0]) == TRAIN_COLUMNS and len(train_rows) == 4
-    if algo != "random":
+    if get_algorithm(algo).learns:
         assert summary["updates"] > 0
         assert float(train_rows[-1]["epsilon"]) < 1.0
 
