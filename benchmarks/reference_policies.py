@@ -1,0 +1,95 @@
+"""Targets found by the reference policies (SPEC §6) and random, per scenario and n.
+
+    python -m benchmarks.reference_policies [--episodes 1000] [--out bench_out/reference_policies.csv]
+
+Each cell is one greedy evaluation (`algos.evaluation.evaluate`) of `--episodes`
+episodes stepped as one batch, with the same env seed for every policy (common random
+numbers: every policy meets the same spawns and target layouts). Scenarios: `paper`
+(corner spawn, fixed layout), `search` (random spawn, fixed layout) and, where the env
+has the `layout` option, `unknown` (random spawn, shifted layout). Takes seconds.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+from collections.abc import Sequence
+from dataclasses import fields
+from pathlib import Path
+
+import torch
+
+from algos import AlgoConfig, get_algorithm
+from algos.evaluation import evaluate
+from algos.run_folder import write_csv
+from algos.trainer import with_transforms
+from benchmarks import text_table
+from envs import EnvConfig, UAVSearchEnv
+
+POLICIES = ("random", "keep_yaw", "prior_seek", "lawnmower")
+SCENARIOS = {
+    "paper": {"spawn": "corner"},
+    "search": {"spawn": "random"},
+    "unknown": {"spawn": "random", "layout": "shifted"},
+}
+CSV_COLUMNS = (
+    "scenario",
+    "n_uavs",
+    "algo",
+    "episodes",
+    "seed",
+    "targets_found",
+    "success_rate",
+    "episode_reward",
+    "episode_length",
+)
+TABLE = (
+    ("scenario", "scenario", "{:<8}"),
+    ("n_uavs", "n", "{:>2}"),
+    *((name, name, "{:>10.2f}") for name in POLICIES),
+)
+
+
+def available_scenarios() -> list[str]:
+    """`unknown` needs EnvConfig.layout (SPEC §2.2, v2); older envs measure the others."""
+    known = {f.name for f in fields(EnvConfig)}
+    return [name for name, kwargs in SCENARIOS.items() if set(kwargs) <= known]
+
+
+def measure(algo_name: str, scenario: str, n_uavs: int, episodes: int, seed: int) -> dict:
+    config = EnvConfig.from_kwargs(n_uavs=n_uavs, **SCENARIOS[scenario])
+    base = UAVSearchEnv(num_envs=episodes, seed=seed, config=config)
+    algo = get_algorithm(algo_name)(AlgoConfig(name=algo_name), base)
+    torch.manual_seed(seed)  # the random policy draws from torch's global RNG
+    metrics = evaluate(algo.make_actor(), with_transforms(base, algo), seed, config.t_limit)
+    cell = {"scenario": scenario, "n_uavs": n_uavs, "algo": algo_name, "episodes": episodes}
+    return {**cell, "seed": seed, **{key: round(value, 4) for key, value in metrics.items()}}
+
+
+def main(argv: Sequence[str] | None = None) -> list[dict]:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--out", type=Path, default=Path("bench_out/reference_policies.csv"))
+    parser.add_argument("--episodes", type=int, default=1000)
+    parser.add_argument("--n-uavs", type=int, nargs="+", default=[3, 4, 5])
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads")
+    args = parser.parse_args(argv)
+    torch.set_num_threads(args.threads)
+
+    print(f"targets found, mean of {args.episodes} episodes (seed {args.seed})")
+    print(text_table.header(TABLE))
+    started, rows = time.perf_counter(), []
+    for scenario in available_scenarios():
+        for n_uavs in args.n_uavs:
+            cell = [measure(name, scenario, n_uavs, args.episodes, args.seed) for name in POLICIES]
+            rows += cell
+            line = {"scenario": scenario, "n_uavs": n_uavs}
+            line.update({r["algo"]: r["targets_found"] for r in cell})
+            print(text_table.row(TABLE, line), flush=True)
+    write_csv(args.out, CSV_COLUMNS, rows)
+    print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
+    return rows
+
+
+if __name__ == "__main__":
+    main()
