@@ -4,9 +4,9 @@
 
 Each cell is one greedy evaluation (`algos.evaluation.evaluate`) of `--episodes`
 episodes stepped as one batch, with the same env seed for every policy (common random
-numbers: every policy meets the same spawns and target layouts). Scenarios: `paper`
-(corner spawn, fixed layout), `search` (random spawn, fixed layout) and, where the env
-has the `layout` option, `unknown` (random spawn, shifted layout). Takes seconds.
+numbers: every policy meets the same spawns and target layouts). Scenarios (SPEC §6):
+`paper` (corner spawn, fixed layout), `search` (random spawn, fixed layout) and
+`unknown` (random spawn, shifted layout). About 30 s for the default grid on one core.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import time
 from collections.abc import Sequence
-from dataclasses import fields
 from pathlib import Path
 
 import torch
@@ -50,12 +49,6 @@ TABLE = (
 )
 
 
-def available_scenarios() -> list[str]:
-    """`unknown` needs EnvConfig.layout (SPEC §2.2, v2); older envs measure the others."""
-    known = {f.name for f in fields(EnvConfig)}
-    return [name for name, kwargs in SCENARIOS.items() if set(kwargs) <= known]
-
-
 def measure(algo_name: str, scenario: str, n_uavs: int, episodes: int, seed: int) -> dict:
     config = EnvConfig.from_kwargs(n_uavs=n_uavs, **SCENARIOS[scenario])
     base = UAVSearchEnv(num_envs=episodes, seed=seed, config=config)
@@ -79,7 +72,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     print(f"targets found, mean of {args.episodes} episodes (seed {args.seed})")
     print(text_table.header(TABLE))
     started, rows = time.perf_counter(), []
-    for scenario in available_scenarios():
+    for scenario in SCENARIOS:
         for n_uavs in args.n_uavs:
             cell = [measure(name, scenario, n_uavs, args.episodes, args.seed) for name in POLICIES]
             rows += cell

@@ -2,14 +2,14 @@
 
 Behaviour thresholds were measured on these fixed seeds (300 episodes each):
 keep_yaw 15.00 on the paper scenario; prior_seek 14.96-15.00 on search; lawnmower
-beats random by 3.3-4.9 targets on search for n = 3, 4, 5 (seeds 0-3), so the tests
-assert a margin of 3.
+beats random by 3.3-4.9 targets on search for n = 3, 4, 5 (seeds 0-3), and on shifted
+layouts beats random by 3.5-5.0 and prior_seek by 1.7-3.5 (n = 3, 5, seeds 0-3), so the
+tests assert margins of 3 and 1.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import fields
 
 import pytest
 import torch
@@ -34,7 +34,6 @@ from envs import EnvConfig, UAVSearchEnv
 REFERENCES = ("keep_yaw", "prior_seek", "lawnmower")
 ACTION = ("agents", "action")
 OBS = ("agents", "observation")
-HAS_LAYOUT = "layout" in {f.name for f in fields(EnvConfig)}
 
 
 def build(name: str, num_envs: int = 8, seed: int = 0, **env_kwargs):
@@ -293,13 +292,12 @@ def test_lawnmower_beats_random_on_search(n_uavs):
     assert lawnmower >= random + 3.0
 
 
-@pytest.mark.skipif(not HAS_LAYOUT, reason="layout= comes with branch envs")
 @pytest.mark.parametrize("n_uavs", [3, 5])
 def test_lawnmower_beats_prior_seek_and_random_on_shifted_layouts(n_uavs):
     kwargs = {"n_uavs": n_uavs, "spawn": "random", "layout": "shifted"}
     lawnmower = score("lawnmower", **kwargs)["targets_found"]
     assert lawnmower >= score("random", **kwargs)["targets_found"] + 3.0
-    assert lawnmower >= score("prior_seek", **kwargs)["targets_found"]
+    assert lawnmower >= score("prior_seek", **kwargs)["targets_found"] + 1.0
 
 
 @pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
