@@ -16,8 +16,12 @@ from algos.dqn import DQN, DoubleDQN, DuelingDQN
 from algos.mixers import QMIX, VDN
 from algos.podqn import PODQN
 from algos.random_policy import Random
+from algos.references import KeepYaw, Lawnmower, PriorSeek
 
-_ENTRIES: tuple[type[Algorithm], ...] = (Random, DQN, DoubleDQN, DuelingDQN, VDN, QMIX, PODQN)
+_ENTRIES: tuple[type[Algorithm], ...] = (
+    *(Random, DQN, DoubleDQN, DuelingDQN, VDN, QMIX, PODQN),  # the paper's, Table 4's order
+    *(KeepYaw, PriorSeek, Lawnmower),  # the reference policies of SPEC §6
+)
 
 ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in _ENTRIES}
 """Name -> class, in table order: the paper's seven (Table 4's columns), then references."""
