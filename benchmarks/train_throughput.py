@@ -82,8 +82,7 @@ def measure_cell(
     cfg = compose_config(
         f"algo={algo_name}", f"env.n_uavs={n_uavs}", f"threads={threads}", f"seed={seed}"
     )
-    cfg.env.validate()
-    cfg.algo.validate()
+    cfg.validate()
     device = trainer.resolve_device(cfg.device)
     budget, t_limit = cfg.budget, cfg.env.t_limit
     torch.manual_seed(cfg.seed)
@@ -93,7 +92,7 @@ def measure_cell(
     env = trainer.with_transforms(base_env, algo)
     actor, exploration, policy = trainer.make_policy(algo, device)
     frames_per_batch = budget.num_envs * t_limit
-    buffer = trainer.make_replay_buffer(cfg, algo, device)
+    buffer = trainer.make_replay_buffer(cfg, algo, device) if algo.learns else None
     loss_module, target_updater, optimizer = trainer.make_learner(cfg, algo, actor, device)
     collector = trainer.make_collector(
         env, policy, frames_per_batch, WARMUP_BATCHES + n_batches, device

@@ -27,7 +27,7 @@ def run_sweep(out_dir: Path, *extra: str) -> subprocess.CompletedProcess:
 def test_submitit_local_runs_two_cells_and_a_rerun_keeps_them(tmp_path):
     result = run_sweep(tmp_path)
     assert result.returncode == 0, result.stderr[-2000:]
-    summaries = sorted(tmp_path.glob("smoke/*/n3/seed0/summary.json"))
+    summaries = sorted(tmp_path.glob("smoke/paper/*/n3/seed0/summary.json"))
     assert [p.parts[-4] for p in summaries] == ["dqn", "random"]
     for path in summaries:
         assert json.loads(path.read_text())["status"] == "finished"
