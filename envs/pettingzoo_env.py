@@ -11,6 +11,9 @@ stream, so the first two lines below are the same episode:
 - `UAVSearchParallelEnv(seed=s).reset()` == `UAVSearchEnv(num_envs=1, seed=s).reset()`;
 - `reset(seed=s)` == `env.set_seed(s); env.reset()` on the batched env;
 - `reset()` without a seed continues the generator, like a second `env.reset()`.
+
+Importing this module imports PettingZoo and gymnasium; `import envs` does not (it loads
+this view only when `envs.UAVSearchParallelEnv` is first used).
 """
 
 from __future__ import annotations

@@ -4,9 +4,15 @@
 - `.to(device)`: everything moves, the generator is reseeded with the env's last seed;
   `meta` is refused (it has no generator); a CUDA round trip when CUDA is present;
 - `rewards=`: "both" | "agents" | "team", each passing `check_env_specs`;
+- `import envs` leaves PettingZoo and gymnasium unimported.
 """
 
 from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -17,6 +23,7 @@ from torchrl.envs.utils import check_env_specs
 from envs import ConfigError, UAVSearchEnv
 from envs.uav_search import REWARD_MODES
 
+ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = {
     "corner": {},
     "random": {"spawn": "random", "n_uavs": 5},
@@ -180,3 +187,40 @@ def test_partial_reset_with_team_rewards_only():
     env.reset()
     env.reset(TensorDict({"_reset": torch.tensor([[True], [False]])}, batch_size=(2,)))
     assert env.world["t"].tolist() == [0, 0]
+
+
+# -- package surface ---------------------------------------------------------------------
+LAZY_IMPORT = """
+import sys
+import envs
+env = envs.UAVSearchEnv(num_envs=2, seed=0)
+env.rollout(3)
+assert "pettingzoo" not in sys.modules, "pettingzoo imported"
+assert "gymnasium" not in sys.modules, "gymnasium imported"
+assert "UAVSearchParallelEnv" in dir(envs)
+view = envs.UAVSearchParallelEnv(n_uavs=2, seed=0)
+view.reset()
+assert "pettingzoo" in sys.modules
+from envs import UAVSearchParallelEnv, dynamics
+assert UAVSearchParallelEnv is envs.pettingzoo_env.UAVSearchParallelEnv
+try:
+    envs.NoSuchThing
+except AttributeError as error:
+    assert "NoSuchThing" in str(error)
+else:
+    raise AssertionError("no AttributeError")
+print("ok")
+"""
+
+
+def test_import_envs_does_not_import_pettingzoo_or_gymnasium():
+    result = subprocess.run(
+        [sys.executable, "-c", LAZY_IMPORT],
+        cwd=ROOT,
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.strip().endswith("ok")
