@@ -235,15 +235,19 @@ def shift_bounds(listed: torch.Tensor, config: EnvConfig) -> tuple[torch.Tensor,
     The window is `[SHIFT_MARGIN, width - SHIFT_MARGIN] x [SHIFT_MARGIN, height - SHIFT_MARGIN]`;
     `EnvConfig.load_targets` has already checked that low <= high on both axes.
     """
-    margin = torch.full((2,), SHIFT_MARGIN, device=listed.device, dtype=listed.dtype)
-    low = margin - listed.amin(dim=0)
-    high = _map_size(config, listed) - margin - listed.amax(dim=0)
+    low = SHIFT_MARGIN - listed.amin(dim=0)
+    high = (_map_size(config, listed) - SHIFT_MARGIN) - listed.amax(dim=0)
     return low, high
 
 
 def _map_size(config: EnvConfig, like: torch.Tensor) -> torch.Tensor:
-    """(width, height) `[2]` on `like`'s device and dtype."""
-    return torch.tensor([config.width, config.height], device=like.device, dtype=like.dtype)
+    """(width, height) `[2]` on `like`'s device and dtype (cached: resets call it often)."""
+    return _size_tensor(float(config.width), float(config.height), like.device, like.dtype)
+
+
+@functools.lru_cache(maxsize=64)
+def _size_tensor(width: float, height: float, device: torch.device, dtype: torch.dtype):
+    return torch.tensor([width, height], device=device, dtype=dtype)
 
 
 def random_walk(
