@@ -6,10 +6,12 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
+from envs.uav_search import EPISODE_METRICS
+
 
 @torch.no_grad()
 def evaluate(actor: TensorDictModuleBase, env: EnvBase, seed: int, t_limit: int) -> dict:
-    """Mean targets found, team episode reward, success rate and episode length.
+    """The mean over episodes of every `EPISODE_METRICS` statistic at the episode's end.
 
     The env holds one episode per batch row. It is reseeded with the same seed at every
     evaluation, so every evaluation of every algorithm sees the same target layouts
@@ -24,11 +26,4 @@ def evaluate(actor: TensorDictModuleBase, env: EnvBase, seed: int, t_limit: int)
     first_end = done.to(torch.int8).argmax(dim=-1)
     rows = torch.arange(done.shape[0], device=done.device)
     stats = rollout.get(("next", "stats"))[rows, first_end]
-    found = stats.get("targets_found").squeeze(-1).float()
-    terminated = rollout.get(("next", "terminated")).squeeze(-1)[rows, first_end]
-    return {
-        "targets_found": found.mean().item(),
-        "episode_reward": stats.get("episode_reward").float().mean().item(),
-        "success_rate": terminated.float().mean().item(),
-        "episode_length": stats.get("episode_length").float().mean().item(),
-    }
+    return {key: stats.get(key).float().mean().item() for key in EPISODE_METRICS}

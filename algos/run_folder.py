@@ -2,8 +2,8 @@
 
 Layout (read by `benchmarks.report`):
     config.yaml    resolved configuration
-    eval.csv       frames,episodes,updates,wall_time_s,targets_found,episode_reward,
-                   success_rate,episode_length   (one row per evaluation, from frame 0)
+    eval.csv       frames,episodes,updates,wall_time_s, then every metric of
+                   envs.uav_search.EPISODE_METRICS (one row per evaluation, from frame 0)
     train.csv      frames,updates,loss,epsilon,frames_per_s,updates_per_s
     summary.json   status "finished", final and best metrics, frames, wall time, versions,
                    the cell's config fingerprint
@@ -33,19 +33,12 @@ import torch
 from omegaconf import OmegaConf
 
 from conf.run_identity import config_differences
+from envs.uav_search import EPISODE_METRICS
 
-EVAL_COLUMNS = (
-    "frames",
-    "episodes",
-    "updates",
-    "wall_time_s",
-    "targets_found",
-    "episode_reward",
-    "success_rate",
-    "episode_length",
-)
+METRICS = EPISODE_METRICS
+"""What every evaluation records: the env's own episode statistics (declared once there)."""
+EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
 TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
-METRICS = ("targets_found", "episode_reward", "success_rate", "episode_length")
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:

@@ -33,7 +33,7 @@ from envs.config import EnvConfig
 from envs.uav_search import STAT_KEYS, UAVSearchEnv
 
 RENDER_MODES = ("rgb_array",)
-EPISODE_STAT_KEYS = (*STAT_KEYS, "episode_reward")
+EPISODE_STAT_KEYS = STAT_KEYS
 
 
 def agent_names(n_uavs: int) -> list[str]:

@@ -11,8 +11,8 @@ Keys (B = num_envs, n = n_uavs, m = targets):
 - "state" [B, 4n + 3m] global state (Eq. 4), for mixers only
 - "done" / "terminated" / "truncated" [B, 1], at the root only, for both rewards: all
   UAVs of an episode end together. Partial resets read the root "_reset" [B, 1].
-- ("stats", ...) [B, 1] running episode statistics: targets_found, out_of_bounds_steps,
-  collisions, episode_length, episode_reward. At a done step they are the episode's.
+- ("stats", ...) [B, 1] running episode statistics, `EPISODE_METRICS`. At a done step
+  they are the episode's.
 """
 
 from __future__ import annotations
@@ -27,8 +27,22 @@ from envs import dynamics
 from envs.config import ConfigError, EnvConfig
 
 REWARD_MODES = ("both", "agents", "team")
-STAT_KEYS = ("targets_found", "out_of_bounds_steps", "collisions", "episode_length")
-WORLD_KEYS = ("positions", "yaw", "targets", "found", "t", *STAT_KEYS[1:], "episode_reward")
+EPISODE_METRICS = (
+    "targets_found",
+    "episode_reward",
+    "success_rate",
+    "episode_length",
+    "out_of_bounds_steps",
+    "collisions",
+)
+"""The statistics the env writes at ("stats", name) `[B, 1]`, declared once: targets found,
+the team reward summed over the episode, 1.0 once every target is found (its mean over
+episodes is the success rate), steps taken, UAV-steps spent outside the map, UAV-steps in
+collision. Evaluation columns, results.csv, the tables and the curves all follow this list."""
+COUNT_METRICS = ("targets_found", "episode_length", "out_of_bounds_steps", "collisions")
+"""The integer-valued ones (int64); the rest are float32."""
+STAT_KEYS = EPISODE_METRICS
+WORLD_KEYS = ("positions", "yaw", "targets", "found", "t", *COUNT_METRICS[2:], "episode_reward")
 
 
 class UAVSearchEnv(EnvBase):
@@ -105,8 +119,12 @@ class UAVSearchEnv(EnvBase):
             ),
             state=Unbounded((B, 4 * n + 3 * m), device=dev),
             stats=Composite(
-                **{key: Unbounded((B, 1), **count) for key in STAT_KEYS},
-                episode_reward=Unbounded((B, 1), device=dev),
+                **{
+                    key: Unbounded((B, 1), **count)
+                    if key in COUNT_METRICS
+                    else Unbounded((B, 1), device=dev)
+                    for key in EPISODE_METRICS
+                },
                 shape=(B,),
                 device=dev,
             ),
@@ -281,6 +299,7 @@ class UAVSearchEnv(EnvBase):
             "collisions": world["collisions"].unsqueeze(-1),
             "episode_length": world["t"].unsqueeze(-1),
             "episode_reward": world["episode_reward"].unsqueeze(-1),
+            "success_rate": world["found"].all(-1, keepdim=True).to(torch.float32),
         }
         return TensorDict(
             {

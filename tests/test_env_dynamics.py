@@ -326,6 +326,7 @@ def test_all_found_terminates_and_pays_the_bonus_once(tmp_path):
         assert out["terminated"].item() is (k >= 3)
         assert out["done"].item() is (k >= 3)
         assert not out["truncated"].item()
+        assert out["stats", "success_rate"].item() == (1.0 if k >= 3 else 0.0)
         if k == 3:
             assert out["stats", "episode_reward"].item() == pytest.approx(98.0 - 2.0 + 198.0)
             assert out["stats", "targets_found"].item() == 2

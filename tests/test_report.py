@@ -91,7 +91,7 @@ def make_run(
     (run_dir / "checkpoint.pt").write_bytes(b"\0")
     if status is None:
         return run_dir
-    metrics = list(report.METRICS)
+    metrics = [m for m in report.METRICS if m in curve]  # others read as NaN
     last = curve.iloc[-1]
     best = curve.loc[curve["targets_found"].idxmax()]
     summary = {
@@ -174,7 +174,9 @@ def test_table4_covers_every_cell_of_a_complete_grid(full_report: Path) -> None:
     table = pd.read_csv(full_report / "table4.csv")
     assert list(table.columns) == ["scenario", "n_uavs", "metric", "statistic", *ALGOS]
     assert len(table) == len(N_UAVS) * len(report.TABLE_METRICS) * len(report.STATISTICS)
-    measured = table[table["metric"] != "normalised_score"]  # needs references: none here
+    # The normalised score needs references (none here); the fabricated curves lack the
+    # out-of-bounds and collision counts, which therefore read as NaN.
+    measured = table[table["metric"].isin(learning_curve(8.0, 0).columns)]
     seeds = measured[measured["statistic"] == "n_seeds"]
     assert (seeds[list(ALGOS)] == 3).all().all()
     means = measured[measured["statistic"] == "mean"]
