@@ -39,6 +39,8 @@ METRICS = EPISODE_METRICS
 """What every evaluation records: the env's own episode statistics (declared once there)."""
 EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
 TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
+LAST_EVALS = 5
+"""A run's score (SPEC §7): the mean targets found over its last this-many evaluations."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -142,6 +144,15 @@ class RunFolder:
             return None
         summary = json.loads(self.summary.read_text())
         return summary if summary.get("status") == "finished" else None
+
+    def score(self, last: int = LAST_EVALS) -> float:
+        """Mean targets found over the last `last` evaluations in eval.csv (SPEC §7)."""
+        with self.eval_csv.open() as handle:
+            found = [float(row["targets_found"]) for row in csv.DictReader(handle)]
+        if not found:
+            raise ValueError(f"{self.eval_csv} has no evaluations")
+        tail = found[-last:]
+        return sum(tail) / len(tail)
 
     def write_summary(self, summary: dict[str, Any]) -> None:
         atomic_write_text(self.summary, json.dumps(summary, indent=2, sort_keys=True) + "\n")

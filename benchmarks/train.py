@@ -4,11 +4,19 @@
     python -m benchmarks.train -m algo=random,dqn,double_dqn,dueling_dqn,vdn,qmix,podqn \
         env.n_uavs=3,4,5 seed=0,1,2 budget=default hydra/launcher=joblib
 
-Each cell writes to <out_dir>/<budget>/<algo>/n<n_uavs>/seed<seed>/; a finished cell is
-skipped on re-launch and an interrupted one resumes from its checkpoint.
+Each cell writes to <out_dir>/<budget>/<scenario>/<algo>/n<n_uavs>/seed<seed>/ (each of
+the first three levels with its section's other overrides as "@k=v,..."); a finished cell
+is skipped on re-launch and an interrupted one resumes from its checkpoint. `seeds=[..]`
+trains several seeds one after another in one job, into sibling seed<s> folders.
+
+The job returns its score (SPEC §7: mean targets found over the last 5 evaluations,
+averaged over `seeds`), which is what a sweeper such as the Optuna one maximises.
 """
 
 from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
@@ -21,17 +29,27 @@ register_configs()
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float:
+    from algos.run_folder import RunFolder
     from algos.trainer import train  # heavy imports after Hydra has validated the config
 
     typed = OmegaConf.to_object(cfg)
-    summary = train(typed, HydraConfig.get().runtime.output_dir)
-    final = summary["final"]
-    print(
-        f"[done] {summary['algo']} n={summary['n_uavs']} seed={summary['seed']}: "
-        f"targets found {final['targets_found']:.2f}, reward {final['episode_reward']:.1f}, "
-        f"success {final['success_rate']:.2f}, {summary['wall_time_s']:.0f}s"
-    )
-    return final["targets_found"]
+    job_dir = Path(HydraConfig.get().runtime.output_dir)
+    seeds = list(typed.seeds) or [typed.seed]
+    scores = []
+    for seed in seeds:
+        # Each seed is recorded exactly as a single run of it would be.
+        single = dataclasses.replace(typed, seed=seed, seeds=[])
+        run_dir = job_dir if seed == typed.seed else job_dir.with_name(f"seed{seed}")
+        summary = train(single, run_dir)
+        scores.append(RunFolder(run_dir).score())
+        final = summary["final"]
+        print(
+            f"[done] {summary['algo']} n={summary['n_uavs']} seed={seed}: "
+            f"targets found {final['targets_found']:.2f} (last-5 mean {scores[-1]:.2f}), "
+            f"reward {final['episode_reward']:.1f}, success {final['success_rate']:.2f}, "
+            f"{summary['wall_time_s']:.0f}s"
+        )
+    return sum(scores) / len(scores)
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ PRESENTATION_KEYS = (
     "out_dir",
     "device",
     "overwrite",
+    "seeds",
     "logger",
     "budget.checkpoint_every",
     "budget.name",
@@ -29,7 +30,7 @@ PRESENTATION_KEYS = (
 )
 """Dotted keys (or whole sections) that never change a run's numbers."""
 
-PATH_KEYS = ("algo", "env", "budget", "env.n_uavs", "seed")
+PATH_KEYS = ("algo", "env", "budget", "env.n_uavs", "seed", "seeds")
 """Overrides already spelled out by the run folder's path."""
 
 VARIANT_GROUPS = ("budget", "env", "algo")

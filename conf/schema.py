@@ -7,7 +7,7 @@ before anything runs, naming the key.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import ClassVar
 
 from hydra.core.config_store import ConfigStore
@@ -109,6 +109,9 @@ class TrainConfig:
     """Show a tqdm progress bar."""
     overwrite: bool = False
     """Replace a run folder recorded with another config: the old one is moved aside, not deleted."""
+    seeds: list[int] = field(default_factory=list)
+    """Train these seeds one after another in this job, each in its own seed<s> folder beside
+    the job's (as single runs would write them); empty: just `seed`. Tuning studies use it."""
 
     RULES: ClassVar[dict[str, Rule]] = {
         "seed": nonnegative_int(),
@@ -117,6 +120,7 @@ class TrainConfig:
         "threads": nonnegative_int(),
         "progress": Rule("bool"),
         "overwrite": Rule("bool"),
+        "seeds": Rule("int_list", low=0),
     }
 
     def validate(self) -> None:
