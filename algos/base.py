@@ -12,7 +12,6 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
 
-import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Composite, Unbounded
@@ -131,7 +130,20 @@ class Algorithm(ABC):
         )
 
     def make_loss(self, actor: TensorDictSequential) -> LossModule:
-        """Independent per-UAV TD loss with the UAV's own reward (DQN family, PODQN)."""
+        """Independent per-UAV TD loss with the UAV's own reward (DQN family, PODQN).
+
+        Recurrent agents get `RecurrentTDLoss`: DQNLoss would bootstrap from a zeroed
+        hidden state (algos/losses.py says why).
+        """
+        if self.recurrent:
+            from algos.losses import RecurrentTDLoss  # it imports this module's keys
+
+            return RecurrentTDLoss(
+                actor,
+                gamma=self.config.gamma,
+                double_dqn=self.double_dqn,
+                loss_function=self.config.loss_function,
+            )
         loss = DQNLoss(
             actor,
             delay_value=True,
@@ -172,31 +184,19 @@ class Algorithm(ABC):
         keys += [("next", *OBS_KEY), ("next", "agents", "reward"), ("next", "reward")]
         keys += [("next", "done"), ("next", "terminated"), ("next", "truncated")]
         if self.recurrent:
-            # The hidden state at step 0 is zero (is_init); only the one after each step
-            # seeds the target network's pass over the next observations.
-            keys += ["is_init", ("next", "is_init"), ("next", *HIDDEN_KEY)]
+            # No hidden state: slices start at the episode start (is_init, hidden zero),
+            # and the loss reruns both networks from there over o_0..o_T.
+            keys += ["is_init", ("next", "is_init")]
         if self.uses_state:
             keys += ["state", ("next", "state")]
         return keys
 
     def prepare_batch(self, batch: TensorDictBase) -> TensorDictBase:
-        """Per-agent losses need the done flags at the agents' shape [*, n, 1]."""
-        if self.team_reward:
+        """DQNLoss with per-agent rewards needs the done flags at the agents' shape [*, n, 1]."""
+        if self.team_reward or self.recurrent:
             return batch
         lead = batch.shape
         for key in ("done", "terminated"):
             flag = batch.get(("next", key))
             batch.set(("next", "agents", key), flag.unsqueeze(-2).expand(*lead, self.n_agents, 1))
         return batch
-
-
-def loss_weights_from_mask(batch: TensorDictBase) -> TensorDictBase:
-    """Turn the sampler's padding mask into loss weights for losses that ignore masks.
-
-    QMixerLoss reduces with priority weights but not ("collector", "mask") (TORCHRL_NOTES);
-    a {0, 1} weight gives exactly the masked mean.
-    """
-    mask = batch.get(("collector", "mask"), None)
-    if mask is not None:
-        batch.set("priority_weight", mask.to(torch.float32))
-    return batch

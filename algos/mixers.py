@@ -11,12 +11,10 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import QMixer, VDNMixer
 from torchrl.objectives import LossModule
-from torchrl.objectives.multiagent import QMixerLoss
 
-from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY, Algorithm
-from algos.networks import ACTION_VALUE_KEY, recurrent_qnet
-
-TEAM_VALUE_KEY = "chosen_action_value"
+from algos.base import CHOSEN_VALUE_KEY, Algorithm
+from algos.losses import TEAM_VALUE_KEY, RecurrentTDLoss
+from algos.networks import recurrent_qnet
 
 
 class _MixedRecurrent(Algorithm):
@@ -35,27 +33,13 @@ class _MixedRecurrent(Algorithm):
         return [CHOSEN_VALUE_KEY]
 
     def make_loss(self, actor) -> LossModule:
+        """The team TD loss through the mixer (not QMixerLoss: algos/losses.py says why)."""
         mixer = TensorDictModule(
             self.make_mixer(), in_keys=self.mixer_in_keys(), out_keys=[TEAM_VALUE_KEY]
         )
-        loss = QMixerLoss(
-            actor,
-            mixer,
-            delay_value=True,
-            loss_function=self.config.loss_function,
-            action_space="categorical",
+        return RecurrentTDLoss(
+            actor, mixer, gamma=self.config.gamma, loss_function=self.config.loss_function
         )
-        loss.set_keys(
-            action=ACTION_KEY,
-            action_value=ACTION_VALUE_KEY,
-            local_value=CHOSEN_VALUE_KEY,
-            global_value=TEAM_VALUE_KEY,
-            reward="reward",
-            done="done",
-            terminated="terminated",
-        )
-        loss.make_value_estimator(gamma=self.config.gamma)
-        return loss
 
 
 class VDN(_MixedRecurrent):

@@ -29,7 +29,7 @@ from torchrl.data import (
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 from tqdm.auto import tqdm
 
-from algos.base import Algorithm, loss_weights_from_mask
+from algos.base import Algorithm
 from algos.evaluation import evaluate
 from algos.registry import get_algorithm
 from algos.run_folder import (
@@ -318,8 +318,6 @@ def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
     if algo.recurrent and batch.ndim == 1:  # full slices come back flat: [32 * T]
         batch = batch.reshape(cfg.algo.batch_episodes, -1)
     batch = algo.prepare_batch(batch)
-    if algo.team_reward:
-        batch = loss_weights_from_mask(batch)
     loss = loss_module(batch)["loss"]
     optimizer.zero_grad(set_to_none=True)
     loss.backward()

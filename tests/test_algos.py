@@ -9,9 +9,9 @@ from torch import nn
 from torchrl.data import LazyTensorStorage, SliceSampler, TensorDictReplayBuffer
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import HardUpdate, SoftUpdate
-from torchrl.objectives.multiagent import QMixerLoss
 
 from algos import ALGORITHMS, AlgoConfig, get_algorithm
+from algos.losses import RecurrentTDLoss
 from algos.networks import Conv1dFeatures, DuelingHead
 from algos.trainer import first_episodes, with_transforms
 from envs import UAVSearchEnv
@@ -93,7 +93,9 @@ def test_losses_and_target_updates_match_the_spec_table():
     for name in ("vdn", "qmix"):
         algo, _ = build(name)
         assert algo.team_reward and algo.recurrent
-        assert isinstance(algo.make_loss(algo.make_actor()), QMixerLoss)
+        loss = algo.make_loss(algo.make_actor())
+        assert isinstance(loss, RecurrentTDLoss) and loss.has_mixer and not loss.double_dqn
+        assert isinstance(algo.make_target_updater(loss), HardUpdate), name
 
 
 def test_soft_update_moves_target_by_tau():

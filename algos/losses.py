@@ -1,0 +1,132 @@
+"""The recurrent TD loss over whole stored episodes (PODQN, VDN, QMIX).
+
+Why the recurrent learners (PODQN, VDN, QMIX) do not use DQNLoss / QMixerLoss: those
+evaluate o_{t+1} in a second pass over the batch's "next" tensordict, seeded with
+("next", "agents", "rnn_hidden") -- which the online pass has just overwritten, and
+which GRUModule in recurrent mode fills with zeros except at the last step. The target
+network therefore ran o_1..o_T from a zero hidden state instead of the one it reaches
+after o_0..o_t (TORCHRL_NOTES "Recurrent targets", SPEC §7). Neither loss can be given
+its own next-step hidden states, so `RecurrentTDLoss` writes the few lines of the TD
+loss by hand: stored slices are whole episodes from their start, so one pass of each
+network over o_0..o_T gives every value the loss needs, each with the hidden state of
+the stored episode. TorchRL still provides the rest: the functional parameters and
+target copies (`convert_to_functional`, so `SoftUpdate` / `HardUpdate` work
+unchanged), the mixers, recurrent mode, the distance functions.
+"""
+
+from __future__ import annotations
+
+import torch
+from tensordict import TensorDict, TensorDictBase, TensorDictParams
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import LossModule
+from torchrl.objectives.utils import distance_loss
+
+from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY
+from algos.networks import ACTION_VALUE_KEY, OBS_KEY
+
+MASK_KEY = ("collector", "mask")
+TEAM_VALUE_KEY = "chosen_action_value"
+
+
+class RecurrentTDLoss(LossModule):
+    """One-step TD loss of a recurrent Q-network over whole stored episodes.
+
+    Per-UAV (no mixer): each UAV's own reward ("next", "agents", "reward"); the target is
+    the double-DQN one (Eq. 12) when `double_dqn`, else the target network's max.
+    Team (mixer): the team reward ("next", "reward"); the mixer sees Q_i(o_t, a_t) and
+    the state at t, the target mixer max_a Q_target,i(o_{t+1}, a) and the state at t+1.
+    `terminated` stops the bootstrap; a truncation at t_limit does not. Steps that
+    ("collector", "mask") marks as padding contribute nothing.
+    """
+
+    value_network: TensorDictSequential
+    value_network_params: TensorDictParams
+    target_value_network_params: TensorDictParams
+    mixer_network: TensorDictModule
+    mixer_network_params: TensorDictParams
+    target_mixer_network_params: TensorDictParams
+
+    def __init__(
+        self,
+        value_network: TensorDictSequential,
+        mixer_network: TensorDictModule | None = None,
+        *,
+        gamma: float,
+        double_dqn: bool = False,
+        loss_function: str = "l2",
+        reward_scale: float = 1.0,
+    ):
+        super().__init__()
+        self.delay_value = True  # a target network, updated by SoftUpdate / HardUpdate
+        self.double_dqn = double_dqn
+        self.gamma = gamma
+        self.loss_function = loss_function
+        self.reward_scale = float(reward_scale)
+        self.convert_to_functional(value_network, "value_network", create_target_params=True)
+        self.has_mixer = mixer_network is not None
+        if self.has_mixer:
+            self.convert_to_functional(mixer_network, "mixer_network", create_target_params=True)
+
+    @staticmethod
+    def sequence(batch: TensorDictBase) -> TensorDictBase:
+        """o_0..o_T `[B, T + 1]`: the first observation, then every next observation.
+
+        Built from the next observations rather than by appending the last one: in a
+        padded slice the episode's final o_{t+1} sits at the last real step, not at T.
+        """
+        obs = batch.get(OBS_KEY)
+        is_init = batch.get("is_init")
+        first = (slice(None), slice(0, 1))
+        seq_obs = torch.cat([obs[first], batch.get(("next", *OBS_KEY))], dim=1)
+        seq_init = torch.cat([is_init[first], batch.get(("next", "is_init"))], dim=1)
+        lead = (batch.shape[0], batch.shape[1] + 1)
+        return TensorDict({OBS_KEY: seq_obs, "is_init": seq_init}, batch_size=lead)
+
+    def _action_values(self, params: TensorDictParams, seq: TensorDictBase) -> torch.Tensor:
+        # No hidden state in `seq`: the GRU starts from zeros at o_0, the episode start.
+        with params.to_module(self.value_network), set_recurrent_mode(True):
+            return self.value_network(seq.clone(False)).get(ACTION_VALUE_KEY)
+
+    def _mix(self, params: TensorDictParams, values: torch.Tensor, source) -> torch.Tensor:
+        inputs = {k: source.get(k) for k in self.mixer_network.in_keys if k != CHOSEN_VALUE_KEY}
+        td = TensorDict({CHOSEN_VALUE_KEY: values, **inputs}, batch_size=values.shape[:2])
+        with params.to_module(self.mixer_network):
+            return self.mixer_network(td).get(TEAM_VALUE_KEY)
+
+    def td_terms(self, batch: TensorDictBase) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """(Q(o_t, a_t), TD target, mask): `[B, T, n]` per UAV or `[B, T]` with a mixer."""
+        seq = self.sequence(batch)
+        q_online = self._action_values(self.value_network_params, seq)  # [B, T+1, n, A]
+        action = batch.get(ACTION_KEY).unsqueeze(-1)  # [B, T, n, 1]
+        chosen = q_online[:, :-1].gather(-1, action)
+        with torch.no_grad():
+            q_next = self._action_values(self.target_value_network_params, seq)[:, 1:]
+            if self.double_dqn:  # Eq. 12: online argmax, from the same online pass
+                next_value = q_next.gather(-1, q_online[:, 1:].argmax(-1, keepdim=True))
+            else:
+                next_value = q_next.max(-1, keepdim=True).values
+        terminated = batch.get(("next", "terminated"))  # [B, T, 1]
+        if self.has_mixer:
+            chosen = self._mix(self.mixer_network_params, chosen, batch)  # [B, T, 1]
+            with torch.no_grad():
+                next_value = self._mix(self.target_mixer_network_params, next_value, batch["next"])
+            reward = batch.get(("next", "reward"))
+        else:
+            reward = batch.get(("next", "agents", "reward"))  # [B, T, n, 1]
+            terminated = terminated.unsqueeze(-2)
+        bootstrap = (~terminated).to(next_value.dtype)
+        target = reward * self.reward_scale + self.gamma * bootstrap * next_value
+        mask = batch.get(MASK_KEY, None)
+        if mask is None:
+            mask = torch.ones(batch.shape, dtype=torch.bool, device=batch.device)
+        return chosen.squeeze(-1), target.squeeze(-1), mask
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        chosen, target, mask = self.td_terms(tensordict)
+        error = distance_loss(chosen, target, self.loss_function)
+        mask = mask.reshape(*mask.shape, *(1,) * (error.ndim - mask.ndim)).expand_as(error)
+        # Select, not multiply: padded steps may hold anything, and nan * 0 is nan.
+        error = torch.where(mask, error, torch.zeros_like(error))
+        return TensorDict(loss=error.sum() / mask.sum().clamp_min(1))

@@ -1,0 +1,195 @@
+"""The recurrent TD loss against a step-by-step replay of the stored episodes (SPEC §7)."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+import torch
+from tensordict import TensorDict
+from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch import nn
+from torchrl.data import LazyTensorStorage, SliceSampler, TensorDictReplayBuffer
+from torchrl.objectives import HardUpdate
+
+from algos import AlgoConfig, get_algorithm
+from algos.losses import TEAM_VALUE_KEY, RecurrentTDLoss
+from algos.trainer import replay_episodes, update, with_transforms
+from envs import UAVSearchEnv
+from tests.test_algos import _traj_ids
+
+OBS = ("agents", "observation")
+HIDDEN = ("agents", "rnn_hidden")
+ACTION_VALUE = ("agents", "action_value")
+T_LIMIT = 50
+RECURRENT = ["podqn", "vdn", "qmix"]
+
+
+def sampled(name: str, tmp_path, num_envs: int = 12, **config):
+    """(algo, a sampled [B, T_LIMIT] batch with short padded episodes, the buffer)."""
+    targets = tmp_path / "one_target.csv"
+    targets.write_text("id,determinate,x,y\n1,true,20,22\n")  # episodes of many lengths
+    torch.manual_seed(0)
+    env = UAVSearchEnv(num_envs=num_envs, n_uavs=3, seed=0, targets_file=str(targets))
+    algo = get_algorithm(name)(AlgoConfig(name=name, **config), env)
+    env = with_transforms(env, algo)
+    actor, exploration = algo.make_actor(), algo.make_exploration()
+    exploration.eps.fill_(0.5)
+    with torch.no_grad():
+        rollout = env.rollout(
+            T_LIMIT + 10, policy=TensorDictSequential(actor, exploration), break_when_any_done=False
+        )
+    rollout.set(("collector", "traj_ids"), _traj_ids(rollout))
+    buffer = TensorDictReplayBuffer(
+        storage=LazyTensorStorage(10_000),
+        sampler=SliceSampler(
+            slice_len=T_LIMIT,
+            traj_key=("collector", "traj_ids"),
+            strict_length=False,
+            output_layout="batch_time",
+        ),
+        batch_size=num_envs * T_LIMIT,
+    )
+    buffer.extend(replay_episodes(rollout, algo))
+    return algo, buffer.sample(), buffer
+
+
+def copy_of(module: nn.Module, params) -> nn.Module:
+    """`module` (freshly built) holding a copy of `params`."""
+    TensorDict.from_module(module).data.update_(params.data)
+    return module
+
+
+def replay(actor, seq: torch.Tensor, hidden_size: int) -> torch.Tensor:
+    """Q-values along `seq` [B, S, n, F], one step at a time, hidden carried from step 0."""
+    rows, steps, n = seq.shape[:3]
+    hidden = torch.zeros(rows, n, 1, hidden_size)
+    values = []
+    for t in range(steps):
+        td = TensorDict(
+            {OBS: seq[:, t], HIDDEN: hidden, "is_init": torch.full((rows, 1), t == 0)},
+            batch_size=[rows],
+        )
+        actor(td)
+        values.append(td.get(ACTION_VALUE))
+        hidden = td.get(("next", *HIDDEN))
+    return torch.stack(values, dim=1)
+
+
+def fresh_mixer(algo) -> TensorDictModule:
+    return TensorDictModule(
+        algo.make_mixer(), in_keys=algo.mixer_in_keys(), out_keys=[TEAM_VALUE_KEY]
+    )
+
+
+def mix(mixer, values: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
+    td = TensorDict(
+        {("agents", "chosen_action_value"): values, "state": state}, batch_size=values.shape[:2]
+    )
+    return mixer(td).get(TEAM_VALUE_KEY)
+
+
+@pytest.mark.parametrize("name", RECURRENT)
+def test_td_targets_equal_a_step_by_step_replay_of_the_stored_episodes(name, tmp_path):
+    algo, batch, _ = sampled(name, tmp_path)
+    mask = batch.get(("collector", "mask"))
+    lengths = mask.sum(-1)
+    assert (lengths < T_LIMIT).any() and (lengths == T_LIMIT).any(), "short and full episodes"
+    assert all(mask[b, : int(n)].all() for b, n in enumerate(lengths)), "padding comes last"
+    terminated = batch.get(("next", "terminated")).squeeze(-1) & mask
+    truncated = batch.get(("next", "truncated")).squeeze(-1) & mask
+    assert terminated.any() and truncated.any(), "both ways an episode ends"
+    loss = algo.make_loss(algo.make_actor())
+    assert isinstance(loss, RecurrentTDLoss)
+    with torch.no_grad():  # a target network unlike the online one, or the test is weak
+        for name_ in ("target_value_network_params", "target_mixer_network_params"):
+            if hasattr(loss, name_):
+                getattr(loss, name_).apply(lambda p: p.add_(0.1 * torch.randn_like(p)))
+    with torch.no_grad():
+        chosen, target, loss_mask = loss.td_terms(batch)
+    torch.testing.assert_close(loss_mask, mask)
+
+    # The stored episodes as they happened: o_0..o_{L-1}, then the final next observation.
+    obs, next_obs = batch.get(OBS), batch.get(("next", *OBS))
+    seq = torch.cat([obs, torch.zeros_like(obs[:, :1])], dim=1)
+    for b, n in enumerate(lengths.tolist()):
+        seq[b, n] = next_obs[b, n - 1]
+    online = copy_of(algo.make_actor(), loss.value_network_params)
+    target_net = copy_of(algo.make_actor(), loss.target_value_network_params)
+    hidden = algo.config.rnn_hidden
+    with torch.no_grad():
+        q_online, q_target = replay(online, seq, hidden), replay(target_net, seq, hidden)
+        # What the v1 loss bootstrapped from: the target net started at o_1 from zeros.
+        q_zeroed = replay(target_net, seq[:, 1:], hidden)
+    action = batch.get(("agents", "action")).unsqueeze(-1)
+    expected_chosen = q_online[:, :-1].gather(-1, action)
+    if algo.team_reward:
+        next_value = q_target[:, 1:].max(-1, keepdim=True).values
+        stale_value = q_zeroed.max(-1, keepdim=True).values
+        online_mixer = copy_of(fresh_mixer(algo), loss.mixer_network_params)
+        target_mixer = copy_of(fresh_mixer(algo), loss.target_mixer_network_params)
+        state, next_state = batch.get("state", None), batch.get(("next", "state"), None)
+        if state is None:  # VDN stores no state; its mixer does not read one
+            state = next_state = torch.zeros(*batch.shape, 1)
+        with torch.no_grad():
+            expected_chosen = mix(online_mixer, expected_chosen, state)
+            next_value = mix(target_mixer, next_value, next_state)
+            stale_value = mix(target_mixer, stale_value, next_state)
+        reward, alive = batch.get(("next", "reward")), ~batch.get(("next", "terminated"))
+    else:  # PODQN: double DQN, the online argmax at o_{t+1}
+        greedy = q_online[:, 1:].argmax(-1, keepdim=True)
+        next_value = q_target[:, 1:].gather(-1, greedy)
+        stale_value = q_zeroed.gather(-1, greedy)
+        reward = batch.get(("next", "agents", "reward"))
+        alive = ~batch.get(("next", "terminated")).unsqueeze(-2)
+    gamma = algo.config.gamma
+    expected = (reward + gamma * alive * next_value).squeeze(-1)
+    stale = (reward + gamma * alive * stale_value).squeeze(-1)
+    torch.testing.assert_close(chosen[mask], expected_chosen.squeeze(-1)[mask])
+    torch.testing.assert_close(target[mask], expected[mask])
+    assert not torch.allclose(stale[mask], expected[mask], atol=1e-3), "the test sees the bug"
+
+
+@pytest.mark.parametrize("name", RECURRENT)
+def test_an_update_runs_two_gru_passes(name, tmp_path):
+    algo, _, buffer = sampled(name, tmp_path)
+    loss = algo.make_loss(algo.make_actor())
+    optimizer = torch.optim.Adam(loss.parameters(), lr=1e-4)
+    calls = []
+    grus = [m for m in loss.value_network.modules() if isinstance(m, nn.GRU)]
+    assert len(grus) == 1
+    grus[0].register_forward_hook(lambda *_: calls.append(1))
+    cfg = SimpleNamespace(algo=SimpleNamespace(batch_episodes=12, grad_clip=10.0))
+    update(algo, buffer, loss, optimizer, cfg)
+    assert len(calls) == 2  # online and target, each once over o_0..o_T
+
+
+@pytest.mark.parametrize("name", RECURRENT)
+def test_padded_steps_contribute_nothing(name, tmp_path):
+    algo, batch, _ = sampled(name, tmp_path)
+    loss = algo.make_loss(algo.make_actor())
+    mask = batch.get(("collector", "mask"))
+    garbage = batch.clone()
+    for key in (("next", "reward"), ("next", "agents", "reward")):
+        garbage.get(key)[~mask] = float("nan")
+    garbage.get(("next", *OBS))[~mask] = 1e6
+    torch.testing.assert_close(loss(garbage)["loss"], loss(batch)["loss"])
+    assert torch.isfinite(loss(garbage)["loss"])
+
+
+@pytest.mark.parametrize("name", RECURRENT)
+def test_hard_update_copies_every_target_parameter(name, tmp_path):
+    algo, _, _ = sampled(name, tmp_path, num_envs=2)
+    loss = algo.make_loss(algo.make_actor())
+    updater = HardUpdate(loss, value_network_update_interval=1)
+    with torch.no_grad():
+        loss.value_network_params.apply(lambda p: p.add_(1.0))
+        if algo.team_reward:
+            loss.mixer_network_params.apply(lambda p: p.add_(1.0))
+    updater.step()
+    names = ["value_network_params"] + (["mixer_network_params"] if algo.team_reward else [])
+    for name_ in names:
+        online = getattr(loss, name_).flatten_keys()
+        target = getattr(loss, f"target_{name_}").flatten_keys()
+        for key, value in online.items():
+            torch.testing.assert_close(target[key], value)
