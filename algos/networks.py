@@ -22,10 +22,13 @@ ACTION_VALUE_KEY = ("agents", "action_value")
 class Conv1dFeatures(nn.Module):
     """PODQN's feature extractor (Table 1): the observation read as a 1-channel signal.
 
-    Conv1d(1->4, k=4, s=2) -> ReLU -> Conv1d(4->1, k=3, s=1, p=1) -> ReLU, flattened.
-    Hand-written because TorchRL has no Conv1d net (its ConvNet is 2-D only). Inputs
-    shorter than the first kernel are zero-padded on the right to the kernel size, so
-    the `local` preset (5 inputs) still yields one feature, as the spec reports.
+    Conv1d(1->4, k=4, s=2) -> ReLU -> Conv1d(4->1, k=3, s=1, p=1), flattened. No
+    activation after conv2 (SPEC §7): with a ReLU there its single output channel was
+    dead from initialisation on some seeds (all features 0 for every observation, so a
+    constant policy that never learns). Hand-written because TorchRL has no Conv1d net
+    (its ConvNet is 2-D only). Inputs shorter than the first kernel are zero-padded on
+    the right to the kernel size, so the `local` preset (5 inputs) still yields one
+    feature, as the spec reports.
     """
 
     def __init__(self, obs_dim: int, channels: int = 4, kernel_1: int = 4, stride_1: int = 2):
@@ -36,7 +39,6 @@ class Conv1dFeatures(nn.Module):
             nn.Conv1d(1, channels, kernel_size=kernel_1, stride=stride_1),
             nn.ReLU(),
             nn.Conv1d(channels, 1, kernel_size=3, stride=1, padding=1),
-            nn.ReLU(),
         )
         self.out_features = (self.padded_dim - kernel_1) // stride_1 + 1
 

@@ -1,11 +1,13 @@
 """PODQN, the paper's method (§4, Table 1, Eqs. 12, 18, 26).
 
 Network, shared by all UAVs:
-    obs -> Conv1d(1->4, k4, s2) -> ReLU -> Conv1d(4->1, k3, s1, p1) -> ReLU
+    obs -> Conv1d(1->4, k4, s2) -> ReLU -> Conv1d(4->1, k3, s1, p1)
         -> Linear 16 -> ReLU -> Linear 64 -> ReLU -> GRU 64 -> Linear 64 -> ReLU
         -> dueling head: V (1) + A (3) - mean(A)
 Trained as a recurrent double DQN (online argmax, target value; Eq. 12) on each UAV's
 own reward, with a soft target update tau = 0.05 (Eq. 26; set in conf/algo/podqn.yaml).
+Table 1's shapes; no activation after the 1-channel conv2 (SPEC §7): a ReLU there left
+its only channel dead from initialisation on some seeds, and with it a constant policy.
 """
 
 from __future__ import annotations

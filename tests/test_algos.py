@@ -71,6 +71,34 @@ def test_podqn_network_is_table_1():
     assert len(grus) == 1 and grus[0].hidden_size == 64 and grus[0].input_size == 64
 
 
+@pytest.mark.parametrize("n_uavs", [3, 4, 5])
+def test_podqn_conv_features_are_alive_at_initialisation(n_uavs, capsys):
+    """No conv output is 0 for every observation on any of 20 seeds (SPEC §7).
+
+    With a ReLU after the 1-channel conv2, 8 of these 20 seeds had dead conv units (at
+    n=3, 4 of them every unit: a constant policy). The linear layers keep their ReLU; their
+    dead units are only counted, and printed.
+    """
+    env = UAVSearchEnv(num_envs=16, n_uavs=n_uavs, seed=0, spawn="random")
+    with torch.no_grad():
+        rollout = env.rollout(50, break_when_any_done=False)  # random actions: varied obs
+    obs = rollout.get(("agents", "observation")).reshape(-1, env.obs_dim)
+    algo = get_algorithm("podqn")(AlgoConfig(name="podqn"), env)
+    dead = {"conv": 0, "linear_16": 0, "linear_64": 0}
+    for seed in range(20):
+        torch.manual_seed(seed)
+        conv, linear_16, relu_16, linear_64, relu_64 = algo.make_network()[0].module
+        with torch.no_grad():
+            features = conv(obs)
+            hidden_16 = relu_16(linear_16(features))
+            hidden_64 = relu_64(linear_64(hidden_16))
+        for key, out in zip(dead, (features, hidden_16, hidden_64), strict=True):
+            dead[key] += int((out == 0).all(dim=0).sum())
+    with capsys.disabled():
+        print(f"\nPODQN n={n_uavs}, 20 seeds, units dead at init: {dead}")
+    assert dead["conv"] == 0
+
+
 def test_dueling_head_is_mean_subtracted():
     head = DuelingHead(8, 3)
     features = torch.randn(10, 8)
