@@ -8,6 +8,7 @@ every algorithm, so comparisons differ only where the algorithms do.
 
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -17,7 +18,7 @@ from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import EnvBase, InitTracker, TensorDictPrimer, Transform
 from torchrl.modules import EGreedyModule, QValueModule
-from torchrl.objectives import DQNLoss, HardUpdate, LossModule, SoftUpdate
+from torchrl.objectives import HardUpdate, LossModule, SoftUpdate
 
 from algos.networks import ACTION_VALUE_KEY, HIDDEN_KEY, OBS_KEY
 
@@ -61,6 +62,8 @@ class AlgoConfig:
     """QMIX mixing-network embedding size."""
     loss_function: str = "l2"
     """TD-error loss: l2 | smooth_l1 | l1."""
+    reward_scale: float = 1.0
+    """Multiplies rewards inside the loss only; reported rewards stay in env units."""
 
     def validate(self) -> None:
         if self.target_update not in TARGET_UPDATES:
@@ -74,6 +77,8 @@ class AlgoConfig:
         for key in ("lr", "grad_clip", "batch_episodes", "buffer_episodes", "rnn_hidden"):
             if getattr(self, key) <= 0:
                 raise ValueError(f"algo.{key} must be > 0, got {getattr(self, key)!r}")
+        if not (math.isfinite(self.reward_scale) and self.reward_scale > 0):
+            raise ValueError(f"algo.reward_scale must be finite and > 0, got {self.reward_scale!r}")
         if not 0 < self.tau <= 1:
             raise ValueError(f"algo.tau must be in (0, 1], got {self.tau!r}")
         if not 0 <= self.gamma <= 1:
@@ -135,17 +140,19 @@ class Algorithm(ABC):
         Recurrent agents get `RecurrentTDLoss`: DQNLoss would bootstrap from a zeroed
         hidden state (algos/losses.py says why).
         """
-        if self.recurrent:
-            from algos.losses import RecurrentTDLoss  # it imports this module's keys
+        from algos.losses import RecurrentTDLoss, ScaledDQNLoss  # they import this module
 
+        if self.recurrent:
             return RecurrentTDLoss(
                 actor,
                 gamma=self.config.gamma,
                 double_dqn=self.double_dqn,
                 loss_function=self.config.loss_function,
+                reward_scale=self.config.reward_scale,
             )
-        loss = DQNLoss(
+        loss = ScaledDQNLoss(
             actor,
+            reward_scale=self.config.reward_scale,
             delay_value=True,
             double_dqn=self.double_dqn,
             loss_function=self.config.loss_function,

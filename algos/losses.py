@@ -1,4 +1,4 @@
-"""The recurrent TD loss over whole stored episodes (PODQN, VDN, QMIX).
+"""TD losses: DQNLoss with a reward scale, and a recurrent TD loss over whole episodes.
 
 Why the recurrent learners (PODQN, VDN, QMIX) do not use DQNLoss / QMixerLoss: those
 evaluate o_{t+1} in a second pass over the batch's "next" tensordict, seeded with
@@ -20,7 +20,7 @@ import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictSequential
 from torchrl.modules import set_recurrent_mode
-from torchrl.objectives import LossModule
+from torchrl.objectives import DQNLoss, LossModule
 from torchrl.objectives.utils import distance_loss
 
 from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY
@@ -28,6 +28,25 @@ from algos.networks import ACTION_VALUE_KEY, OBS_KEY
 
 MASK_KEY = ("collector", "mask")
 TEAM_VALUE_KEY = "chosen_action_value"
+
+
+class ScaledDQNLoss(DQNLoss):
+    """DQNLoss on rewards multiplied by `reward_scale` (SPEC §7: inside the loss only).
+
+    The batch is shallow-copied before scaling, so the replay data (and every reported
+    reward) stays in the env's units.
+    """
+
+    def __init__(self, *args, reward_scale: float = 1.0, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.reward_scale = float(reward_scale)
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDict:
+        if self.reward_scale != 1.0:
+            key = ("next", self.tensor_keys.reward)
+            tensordict = tensordict.clone(False)
+            tensordict.set(key, tensordict.get(key) * self.reward_scale)
+        return super().forward(tensordict)
 
 
 class RecurrentTDLoss(LossModule):

@@ -38,7 +38,11 @@ class _MixedRecurrent(Algorithm):
             self.make_mixer(), in_keys=self.mixer_in_keys(), out_keys=[TEAM_VALUE_KEY]
         )
         return RecurrentTDLoss(
-            actor, mixer, gamma=self.config.gamma, loss_function=self.config.loss_function
+            actor,
+            mixer,
+            gamma=self.config.gamma,
+            loss_function=self.config.loss_function,
+            reward_scale=self.config.reward_scale,
         )
 
 

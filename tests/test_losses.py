@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import copy
+import dataclasses
 from types import SimpleNamespace
 
 import pytest
@@ -16,7 +18,6 @@ from algos import AlgoConfig, get_algorithm
 from algos.losses import TEAM_VALUE_KEY, RecurrentTDLoss
 from algos.trainer import replay_episodes, update, with_transforms
 from envs import UAVSearchEnv
-from tests.test_algos import _traj_ids
 
 OBS = ("agents", "observation")
 HIDDEN = ("agents", "rnn_hidden")
@@ -39,7 +40,7 @@ def sampled(name: str, tmp_path, num_envs: int = 12, **config):
         rollout = env.rollout(
             T_LIMIT + 10, policy=TensorDictSequential(actor, exploration), break_when_any_done=False
         )
-    rollout.set(("collector", "traj_ids"), _traj_ids(rollout))
+    rollout.set(("collector", "traj_ids"), traj_ids(rollout))
     buffer = TensorDictReplayBuffer(
         storage=LazyTensorStorage(10_000),
         sampler=SliceSampler(
@@ -52,6 +53,13 @@ def sampled(name: str, tmp_path, num_envs: int = 12, **config):
     )
     buffer.extend(replay_episodes(rollout, algo))
     return algo, buffer.sample(), buffer
+
+
+def traj_ids(rollout) -> torch.Tensor:
+    """Collector-style trajectory ids: a new id after every episode end of every row."""
+    done = rollout.get(("next", "done")).squeeze(-1).long()
+    per_row = torch.cat([torch.zeros_like(done[:, :1]), done[:, :-1]], dim=1).cumsum(-1)
+    return per_row + torch.arange(done.shape[0]).unsqueeze(-1) * 1000
 
 
 def copy_of(module: nn.Module, params) -> nn.Module:
@@ -193,3 +201,33 @@ def test_hard_update_copies_every_target_parameter(name, tmp_path):
         target = getattr(loss, f"target_{name_}").flatten_keys()
         for key, value in online.items():
             torch.testing.assert_close(target[key], value)
+
+
+LEARNERS = ["dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn"]
+REWARDS = (("next", "reward"), ("next", "agents", "reward"))
+
+
+@pytest.mark.parametrize("name", LEARNERS)
+def test_reward_scale_c_equals_scale_one_on_rewards_times_c(name, tmp_path):
+    algo, batch, _ = sampled(name, tmp_path, num_envs=6)
+    batch = algo.prepare_batch(batch)
+    actor = algo.make_actor()
+    scaled = copy.copy(algo)
+    scaled.config = dataclasses.replace(algo.config, reward_scale=0.05)
+    scaled_loss, plain_loss = scaled.make_loss(actor), algo.make_loss(actor)
+    scaled_loss.load_state_dict(plain_loss.state_dict())  # the same mixer, if any
+    stored = {key: batch.get(key).clone() for key in REWARDS}
+    times_c = batch.clone()
+    for key in REWARDS:
+        times_c.set(key, times_c.get(key) * 0.05)
+    expected = plain_loss(times_c)["loss"]
+    torch.testing.assert_close(scaled_loss(batch)["loss"], expected)
+    assert not torch.allclose(plain_loss(batch)["loss"], expected), "the scale is applied"
+    for key in REWARDS:  # the replay data keeps the env's units
+        torch.testing.assert_close(batch.get(key), stored[key], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("value", [0.0, -1.0, float("inf"), float("nan")])
+def test_reward_scale_must_be_finite_and_positive(value):
+    with pytest.raises(ValueError, match="reward_scale"):
+        AlgoConfig(reward_scale=value).validate()

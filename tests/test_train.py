@@ -178,3 +178,18 @@ def test_structured_config_types_survive_composition():
     with pytest.raises((ValidationError, ConfigKeyError)):
         raw.env.n_uavs = "many"
     assert os.path.isfile(ROOT / "conf" / "algo" / "podqn.yaml")
+
+
+def test_reward_scale_leaves_reported_rewards_in_env_units(tmp_path):
+    """With learning frozen (lr 1e-30), scale 10 changes the loss but no reported metric."""
+    frozen = ["algo=podqn", "budget=smoke", "algo.lr=1e-30"]
+    plain = trainer.train(compose_config(*frozen), tmp_path / "plain")
+    scaled = trainer.train(compose_config(*frozen, "algo.reward_scale=10"), tmp_path / "scaled")
+    assert metrics_only(read_csv(tmp_path / "scaled" / "eval.csv")) == metrics_only(
+        read_csv(tmp_path / "plain" / "eval.csv")
+    )
+    assert scaled["final"] == plain["final"] and scaled["best"] == plain["best"]
+    losses = [
+        float(read_csv(tmp_path / run / "train.csv")[-1]["loss"]) for run in ("plain", "scaled")
+    ]
+    assert losses[1] > 10 * losses[0]  # l2 on ~10x the targets
