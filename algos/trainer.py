@@ -48,6 +48,10 @@ from envs import UAVSearchEnv
 EVAL_SEED_OFFSET = 1_000_003  # eval env seed = seed + offset: never the training stream
 
 
+class DivergenceError(RuntimeError):
+    """A gradient update produced a non-finite loss or gradient; the run stops."""
+
+
 def resolve_device(name: str) -> torch.device:
     device = torch.device(name)
     if device.type == "cuda" and not torch.cuda.is_available():
@@ -276,7 +280,10 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
                 state["update_credit"] += budget.num_envs * budget.updates_per_episode
                 while state["update_credit"] >= 1.0:
                     state["update_credit"] -= 1.0
-                    losses.append(update(algo, buffer, loss_module, optimizer, cfg))
+                    try:
+                        losses.append(update(algo, buffer, loss_module, optimizer, cfg))
+                    except DivergenceError as error:
+                        stop_diverged(run, cfg, state, device, error)
                     target_updater.step()
                     state["updates"] += 1
         elapsed = time.perf_counter() - start
@@ -321,9 +328,26 @@ def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
     loss = loss_module(batch)["loss"]
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
-    torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.algo.grad_clip)
+    norm = torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.algo.grad_clip)
+    # Checked before the step, so the parameters (and checkpoints) stay finite; a
+    # non-finite Q at a real step makes the loss non-finite too.
+    if not (torch.isfinite(loss.detach()) & torch.isfinite(norm)):
+        raise DivergenceError(f"non-finite loss {loss.item()} / gradient norm {norm.item()}")
     optimizer.step()
     return loss.item()
+
+
+def stop_diverged(run: RunFolder, cfg, state: dict[str, Any], device, error: Exception) -> None:
+    """Mark the run failed (summary.json status "failed", with the reason) and stop it.
+
+    The summary keeps every key a finished one has (metrics of the last evaluation), so
+    sweep tools can read it; the last checkpoint stays as it was, before the divergence.
+    """
+    reason = f"{error} at update {state['updates'] + 1} (frame {state['frames']})"
+    write_csv(run.eval_csv, EVAL_COLUMNS, state["eval_rows"])
+    write_csv(run.train_csv, TRAIN_COLUMNS, state["train_rows"])
+    run.write_summary({**make_summary(cfg, state, device), "status": "failed", "reason": reason})
+    raise DivergenceError(f"run {run.path} diverged: {reason}") from error
 
 
 def make_summary(cfg, state: dict[str, Any], device) -> dict[str, Any]:

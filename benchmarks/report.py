@@ -15,7 +15,8 @@ and writes, each atomically (temp file in the same folder, then `os.replace`):
   below 4 seeds); the seed count; the paper's number where Table 4 has one.
 - `table4.md`: the same as Markdown, ours beside the paper's; also printed to stdout.
 - `fig9.png`, `fig10.png`: training curves in the layout of the paper's Figures 9 and 10.
-- `missing.txt`: expected runs with no folder ("missing") or not finished ("partial");
+- `missing.txt`: expected runs with no folder ("missing"), not finished ("partial") or
+  stopped by the trainer ("failed", with its reason);
   they are also listed on stderr, and their cells are left empty.
 
 The expected grid is algos x n_uavs x seeds: by default the paper's 7 algorithms and
@@ -41,6 +42,7 @@ from algos.run_folder import METRICS, atomic_write_bytes
 from benchmarks.paper_numbers import ALGOS, COMPARABILITY_NOTE, N_UAVS, display_name, paper_value
 from benchmarks.sweep_runs import (
     REQUIRED_VERSIONS,
+    FailedRun,
     FinishedRun,
     PartialRun,
     ReportError,
@@ -235,6 +237,8 @@ def build_report(
     not_finished = [
         f"partial  {k.name}  {run.reason}"
         if isinstance(run, PartialRun)
+        else f"failed  {k.name}  {run.reason}"
+        if isinstance(run, FailedRun)
         else f"missing  {k.name}  no run folder"
         for k in grid
         if not isinstance(run := by_key.get(k), FinishedRun)

@@ -74,11 +74,20 @@ class PartialRun:
     reason: str
 
 
-def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun]:
+@dataclass(frozen=True)
+class FailedRun:
+    """A run the trainer stopped (summary.json status "failed", e.g. a diverged loss)."""
+
+    key: RunKey
+    path: Path
+    reason: str
+
+
+def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun | FailedRun]:
     """Every `<algo>/n<k>/seed<s>` folder under `sweep_dir`, loaded; other entries are ignored."""
     if not sweep_dir.is_dir():
         raise ReportError(f"sweep folder {sweep_dir} does not exist or is not a folder")
-    runs: list[FinishedRun | PartialRun] = []
+    runs: list[FinishedRun | PartialRun | FailedRun] = []
     for algo_dir in sorted(p for p in sweep_dir.iterdir() if p.is_dir()):
         for n_dir in sorted(p for p in algo_dir.iterdir() if re.fullmatch(r"n\d+", p.name)):
             for seed_dir in sorted(n_dir.iterdir()):
@@ -88,7 +97,7 @@ def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun]:
     return runs
 
 
-def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun:
+def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun | FailedRun:
     """Load one run folder; raise `CorruptRunError` if it is unreadable or inconsistent."""
     summary_path = run_dir / "summary.json"
     if not summary_path.is_file():
@@ -101,6 +110,8 @@ def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun:
         raise CorruptRunError(run_dir, f"summary.json is not valid JSON ({error})") from error
     if not isinstance(summary, dict):
         raise CorruptRunError(run_dir, "summary.json is not a JSON object")
+    if summary.get("status") == "failed":
+        return FailedRun(key, run_dir, str(summary.get("reason", "no reason given")))
     if summary.get("status") != "finished":
         return PartialRun(key, run_dir, f"summary.json status is {summary.get('status')!r}")
     _validate_summary(run_dir, key, summary)

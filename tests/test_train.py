@@ -17,7 +17,10 @@ from omegaconf.errors import ConfigKeyError, ValidationError
 import algos.trainer as trainer
 from algos import ALGORITHMS
 from algos.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS
+from benchmarks.report import build_report
+from benchmarks.sweep_runs import SUMMARY_FIELDS, FailedRun, RunKey, load_run
 from tests.conftest import compose_config
+from tests.test_report import make_run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -193,3 +196,23 @@ def test_reward_scale_leaves_reported_rewards_in_env_units(tmp_path):
         float(read_csv(tmp_path / run / "train.csv")[-1]["loss"]) for run in ("plain", "scaled")
     ]
     assert losses[1] > 10 * losses[0]  # l2 on ~10x the targets
+
+
+@pytest.mark.parametrize("algo", ["dqn", "podqn"])
+def test_a_diverged_run_stops_with_a_failed_summary_the_report_lists(algo, tmp_path):
+    sweep = tmp_path / "smoke"
+    run_dir = sweep / algo / "n3" / "seed0"
+    with pytest.raises(trainer.DivergenceError) as info:  # lr 1e30: inf/nan at update 2
+        trainer.train(compose_config(f"algo={algo}", "budget=smoke", "algo.lr=1e30"), run_dir)
+    assert str(run_dir) in str(info.value) and "update 2" in str(info.value)
+    summary = json.loads((run_dir / "summary.json").read_text())
+    assert summary["status"] == "failed"
+    assert "non-finite loss" in summary["reason"] and "update 2" in summary["reason"]
+    assert set(SUMMARY_FIELDS) <= set(summary)
+    failed = load_run(run_dir, RunKey(algo, 3, 0))
+    assert isinstance(failed, FailedRun) and failed.reason == summary["reason"]
+
+    make_run(sweep, "random", 3, 0)  # the report needs one finished run
+    build_report(sweep, algos=[algo, "random"], n_uavs=[3])
+    listed = (sweep / "missing.txt").read_text().splitlines()
+    assert f"failed  {algo}/n3/seed0  {summary['reason']}" in listed
