@@ -97,6 +97,10 @@ class RecurrentTDLoss(LossModule):
         """
         obs = batch.get(OBS_KEY)
         is_init = batch.get("is_init")
+        # The networks start from a zero hidden state at step 0: right only at an
+        # episode start, which whole-episode slices (make_replay_buffer) guarantee.
+        if not is_init[:, 0].all():
+            raise ValueError("RecurrentTDLoss needs slices that start at an episode start")
         first = (slice(None), slice(0, 1))
         seq_obs = torch.cat([obs[first], batch.get(("next", *OBS_KEY))], dim=1)
         seq_init = torch.cat([is_init[first], batch.get(("next", "is_init"))], dim=1)

@@ -231,3 +231,9 @@ def test_reward_scale_c_equals_scale_one_on_rewards_times_c(name, tmp_path):
 def test_reward_scale_must_be_finite_and_positive(value):
     with pytest.raises(ValueError, match="reward_scale"):
         AlgoConfig(reward_scale=value).validate()
+
+
+def test_slices_that_do_not_start_an_episode_are_refused(tmp_path):
+    algo, batch, _ = sampled("podqn", tmp_path, num_envs=2)
+    with pytest.raises(ValueError, match="episode start"):
+        algo.make_loss(algo.make_actor())(batch[:, 1:])
