@@ -12,19 +12,19 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import ClassVar
 
-import torch
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase, TensorDictSequential
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import EnvBase, InitTracker, TensorDictPrimer, Transform
 from torchrl.modules import EGreedyModule, QValueModule
-from torchrl.objectives import DQNLoss, HardUpdate, LossModule, SoftUpdate
+from torchrl.objectives import HardUpdate, LossModule, SoftUpdate
 
 from algos.networks import ACTION_VALUE_KEY, HIDDEN_KEY, OBS_KEY
 from conf.checks import (
     ConfigValueError,
     Rule,
     check_fields,
+    nonnegative_float,
     one_of,
     positive_float,
     positive_int,
@@ -77,6 +77,10 @@ class LearnerConfig(AlgoConfig):
     """Gradient updates between target-network copies, used when target_update=hard."""
     loss_function: str = "l2"
     """TD-error loss: l2 | smooth_l1 | l1."""
+    reward_scale: float = 1.0
+    """Multiplies rewards inside the loss only; reported rewards stay in env units."""
+    updates_per_episode: float = 0.5
+    """Gradient updates per collected episode (the update-to-data ratio; tuned per learner)."""
 
     RULES: ClassVar[dict[str, Rule]] = {
         **AlgoConfig.RULES,
@@ -91,6 +95,8 @@ class LearnerConfig(AlgoConfig):
         "tau": unit_interval(open_low=True),
         "hard_update_interval": positive_int(),
         "loss_function": one_of(*LOSS_FUNCTIONS),
+        "reward_scale": positive_float(),
+        "updates_per_episode": nonnegative_float(),
     }
 
     def validate(self) -> None:
@@ -178,9 +184,24 @@ class Algorithm(ABC):
         )
 
     def make_loss(self, actor: TensorDictSequential) -> LossModule:
-        """Independent per-UAV TD loss with the UAV's own reward (DQN family, PODQN)."""
-        loss = DQNLoss(
+        """Independent per-UAV TD loss with the UAV's own reward (DQN family, PODQN).
+
+        Recurrent agents get `RecurrentTDLoss`: DQNLoss would bootstrap from a zeroed
+        hidden state (algos/losses.py says why).
+        """
+        from algos.losses import RecurrentTDLoss, ScaledDQNLoss  # they import this module
+
+        if self.recurrent:
+            return RecurrentTDLoss(
+                actor,
+                gamma=self.config.gamma,
+                double_dqn=self.double_dqn,
+                loss_function=self.config.loss_function,
+                reward_scale=self.config.reward_scale,
+            )
+        loss = ScaledDQNLoss(
             actor,
+            reward_scale=self.config.reward_scale,
             delay_value=True,
             double_dqn=self.double_dqn,
             loss_function=self.config.loss_function,
@@ -219,31 +240,19 @@ class Algorithm(ABC):
         keys += [("next", *OBS_KEY), ("next", "agents", "reward"), ("next", "reward")]
         keys += [("next", "done"), ("next", "terminated"), ("next", "truncated")]
         if self.recurrent:
-            # The hidden state at step 0 is zero (is_init); only the one after each step
-            # seeds the target network's pass over the next observations.
-            keys += ["is_init", ("next", "is_init"), ("next", *HIDDEN_KEY)]
+            # No hidden state: slices start at the episode start (is_init, hidden zero),
+            # and the loss reruns both networks from there over o_0..o_T.
+            keys += ["is_init", ("next", "is_init")]
         if self.uses_state:
             keys += ["state", ("next", "state")]
         return keys
 
     def prepare_batch(self, batch: TensorDictBase) -> TensorDictBase:
-        """Per-agent losses need the done flags at the agents' shape [*, n, 1]."""
-        if self.team_reward:
+        """DQNLoss with per-agent rewards needs the done flags at the agents' shape [*, n, 1]."""
+        if self.team_reward or self.recurrent:
             return batch
         lead = batch.shape
         for key in ("done", "terminated"):
             flag = batch.get(("next", key))
             batch.set(("next", "agents", key), flag.unsqueeze(-2).expand(*lead, self.n_agents, 1))
         return batch
-
-
-def loss_weights_from_mask(batch: TensorDictBase) -> TensorDictBase:
-    """Turn the sampler's padding mask into loss weights for losses that ignore masks.
-
-    QMixerLoss reduces with priority weights but not ("collector", "mask") (TORCHRL_NOTES);
-    a {0, 1} weight gives exactly the masked mean.
-    """
-    mask = batch.get(("collector", "mask"), None)
-    if mask is not None:
-        batch.set("priority_weight", mask.to(torch.float32))
-    return batch

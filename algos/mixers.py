@@ -14,13 +14,11 @@ from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import QMixer, VDNMixer
 from torchrl.objectives import LossModule
-from torchrl.objectives.multiagent import QMixerLoss
 
-from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY, Algorithm, RecurrentConfig
-from algos.networks import ACTION_VALUE_KEY, recurrent_qnet
+from algos.base import CHOSEN_VALUE_KEY, Algorithm, RecurrentConfig
+from algos.losses import TEAM_VALUE_KEY, RecurrentTDLoss
+from algos.networks import recurrent_qnet
 from conf.checks import Rule, positive_int
-
-TEAM_VALUE_KEY = "chosen_action_value"
 
 
 @dataclass
@@ -51,27 +49,17 @@ class _MixedRecurrent(Algorithm):
         return [CHOSEN_VALUE_KEY]
 
     def make_loss(self, actor) -> LossModule:
+        """The team TD loss through the mixer (not QMixerLoss: algos/losses.py says why)."""
         mixer = TensorDictModule(
             self.make_mixer(), in_keys=self.mixer_in_keys(), out_keys=[TEAM_VALUE_KEY]
         )
-        loss = QMixerLoss(
+        return RecurrentTDLoss(
             actor,
             mixer,
-            delay_value=True,
+            gamma=self.config.gamma,
             loss_function=self.config.loss_function,
-            action_space="categorical",
+            reward_scale=self.config.reward_scale,
         )
-        loss.set_keys(
-            action=ACTION_KEY,
-            action_value=ACTION_VALUE_KEY,
-            local_value=CHOSEN_VALUE_KEY,
-            global_value=TEAM_VALUE_KEY,
-            reward="reward",
-            done="done",
-            terminated="terminated",
-        )
-        loss.make_value_estimator(gamma=self.config.gamma)
-        return loss
 
 
 class VDN(_MixedRecurrent):

@@ -29,7 +29,7 @@ from torchrl.data import (
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 from tqdm.auto import tqdm
 
-from algos.base import Algorithm, LearnerConfig, loss_weights_from_mask
+from algos.base import Algorithm, LearnerConfig
 from algos.evaluation import evaluate
 from algos.registry import get_algorithm
 from algos.run_folder import (
@@ -47,6 +47,10 @@ from conf.schema import TrainConfig
 from envs import UAVSearchEnv
 
 EVAL_SEED_OFFSET = 1_000_003  # eval env seed = seed + offset: never the training stream
+
+
+class DivergenceError(RuntimeError):
+    """A gradient update produced a non-finite loss or gradient; the run stops."""
 
 
 def resolve_device(name: str) -> torch.device:
@@ -279,10 +283,13 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
         if algo.learns:
             buffer.extend(episodes)
             if state["frames"] >= budget.learning_starts:
-                state["update_credit"] += budget.num_envs * budget.updates_per_episode
+                state["update_credit"] += budget.num_envs * cfg.algo.updates_per_episode
                 while state["update_credit"] >= 1.0:
                     state["update_credit"] -= 1.0
-                    losses.append(update(algo, buffer, loss_module, optimizer, cfg))
+                    try:
+                        losses.append(update(algo, buffer, loss_module, optimizer, cfg))
+                    except DivergenceError as error:
+                        stop_diverged(run, cfg, state, device, fingerprint(config), error)
                     target_updater.step()
                     state["updates"] += 1
         elapsed = time.perf_counter() - start
@@ -324,14 +331,33 @@ def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
     if algo.recurrent and batch.ndim == 1:  # full slices come back flat: [32 * T]
         batch = batch.reshape(cfg.algo.batch_episodes, -1)
     batch = algo.prepare_batch(batch)
-    if algo.team_reward:
-        batch = loss_weights_from_mask(batch)
     loss = loss_module(batch)["loss"]
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
-    torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.algo.grad_clip)
+    norm = torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.algo.grad_clip)
+    # Checked before the step, so the parameters (and checkpoints) stay finite; a
+    # non-finite Q at a real step makes the loss non-finite too.
+    if not (torch.isfinite(loss.detach()) & torch.isfinite(norm)):
+        raise DivergenceError(f"non-finite loss {loss.item()} / gradient norm {norm.item()}")
     optimizer.step()
     return loss.item()
+
+
+def stop_diverged(
+    run: RunFolder, cfg, state: dict[str, Any], device, cell_fingerprint: str, error: Exception
+) -> None:
+    """Mark the run failed (summary.json status "failed", with the reason) and stop it.
+
+    The summary keeps every key a finished one has (metrics of the last evaluation), so
+    sweep tools can read it; the last checkpoint stays as it was, before the divergence.
+    """
+    reason = f"{error} at update {state['updates'] + 1} (frame {state['frames']})"
+    write_csv(run.eval_csv, EVAL_COLUMNS, state["eval_rows"])
+    write_csv(run.train_csv, TRAIN_COLUMNS, state["train_rows"])
+    run.write_summary(
+        {**make_summary(cfg, state, device, cell_fingerprint), "status": "failed", "reason": reason}
+    )
+    raise DivergenceError(f"run {run.path} diverged: {reason}") from error
 
 
 def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> dict[str, Any]:

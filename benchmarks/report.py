@@ -16,7 +16,8 @@ eval.csv; see `benchmarks.sweep_runs`) and writes, each atomically:
 - `table4.md`: the same as Markdown, one table per scenario and UAV count; printed too.
 - `fig9_<scenario>.png`, `fig10_<scenario>.png`: training curves in the layout of the
   paper's Figures 9 and 10; non-learning entries dashed.
-- `missing.txt`: expected runs with no folder ("missing") or not finished ("partial").
+- `missing.txt`: expected runs with no folder ("missing"), not finished ("partial") or
+  stopped by the trainer ("failed", with its reason); also listed on stderr.
 
 Normalised score of a run (SPEC §6): `(x - random) / (best reference - random)` on
 targets found, with `random` and `best reference` the cell means of the `random` entry
@@ -56,6 +57,7 @@ from benchmarks.paper_numbers import (
 )
 from benchmarks.sweep_runs import (
     REQUIRED_VERSIONS,
+    FailedRun,
     FinishedRun,
     PartialRun,
     ReportError,
@@ -338,6 +340,8 @@ def build_report(
     not_finished = [
         f"partial  {k.name}  {run.reason}"
         if isinstance(run, PartialRun)
+        else f"failed  {k.name}  {run.reason}"
+        if isinstance(run, FailedRun)
         else f"missing  {k.name}  no run folder"
         for k in grid
         if not isinstance(run := by_key.get(k), FinishedRun)

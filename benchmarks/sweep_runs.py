@@ -89,7 +89,16 @@ class PartialRun:
     reason: str
 
 
-def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun]:
+@dataclass(frozen=True)
+class FailedRun:
+    """A run the trainer stopped (summary.json status "failed", e.g. a diverged loss)."""
+
+    key: RunKey
+    path: Path
+    reason: str
+
+
+def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun | FailedRun]:
     """Every `<scenario>/<algo>/n<k>/seed<s>` folder under `sweep_dir`, loaded.
 
     Other entries (the report's own files, `.hydra`, folders moved aside by
@@ -97,7 +106,7 @@ def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun]:
     """
     if not sweep_dir.is_dir():
         raise ReportError(f"sweep folder {sweep_dir} does not exist or is not a folder")
-    runs: list[FinishedRun | PartialRun] = []
+    runs: list[FinishedRun | PartialRun | FailedRun] = []
     for seed_dir in sorted(sweep_dir.glob("*/*/n*/seed*")):
         scenario, algo, n_name, seed_name = seed_dir.relative_to(sweep_dir).parts
         if not (
@@ -112,7 +121,7 @@ def discover_runs(sweep_dir: Path) -> list[FinishedRun | PartialRun]:
     return runs
 
 
-def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun:
+def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun | FailedRun:
     """Load one run folder; raise `CorruptRunError` if it is unreadable or inconsistent."""
     summary_path = run_dir / "summary.json"
     if not summary_path.is_file():
@@ -125,6 +134,8 @@ def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun:
         raise CorruptRunError(run_dir, f"summary.json is not valid JSON ({error})") from error
     if not isinstance(summary, dict):
         raise CorruptRunError(run_dir, "summary.json is not a JSON object")
+    if summary.get("status") == "failed":
+        return FailedRun(key, run_dir, str(summary.get("reason", "no reason given")))
     if summary.get("status") != "finished":
         return PartialRun(key, run_dir, f"summary.json status is {summary.get('status')!r}")
     _validate_summary(run_dir, key, summary)

@@ -19,7 +19,7 @@ replay_episodes), so what is timed is what `train()` runs:
 Rates are medians over the timed batches / updates, which a busy machine (other jobs
 on the 2 cores) disturbs less than a mean. `s_per_1k_episodes` is the wall time 1,000
 episodes of the default budget would take at these rates: 1,000 * t_limit frames of
-collection plus 1,000 * budget.updates_per_episode updates (random: collection only).
+collection plus 1,000 * algo.updates_per_episode updates (random: collection only).
 The default `--threads 1` is the setting of each job in a 2-job sweep (`make reproduce`).
 """
 
@@ -127,7 +127,7 @@ def measure_cell(
                 update_times.append(elapsed)
         updates_per_s = 1.0 / statistics.median(update_times)
 
-    ratio = budget.updates_per_episode if algo.learns else 0.0
+    ratio = cfg.algo.updates_per_episode if algo.learns else 0.0
     collect_s = EPISODES * t_limit / frames_per_s
     update_s = EPISODES * ratio / updates_per_s if algo.learns else 0.0
     return {

@@ -17,7 +17,6 @@ from algos.base import AlgoConfig
 from conf.checks import (
     Rule,
     check_fields,
-    nonnegative_float,
     nonnegative_int,
     one_of,
     positive_int,
@@ -47,8 +46,6 @@ class BudgetConfig:
     """Frames over which epsilon goes linearly from eps_init to eps_min."""
     learning_starts: int = 1_600
     """Frames collected before the first gradient update."""
-    updates_per_episode: float = 1.0
-    """Gradient updates per collected episode (the update-to-data ratio)."""
     checkpoint_every: int = 0
     """Frames between checkpoints; 0 = at every evaluation."""
 
@@ -60,7 +57,6 @@ class BudgetConfig:
         "eval_episodes": positive_int(),
         "eps_anneal_frames": nonnegative_int(),
         "learning_starts": nonnegative_int(),
-        "updates_per_episode": nonnegative_float(),
         "checkpoint_every": nonnegative_int(),
     }
 

@@ -29,11 +29,11 @@ ACCEPTED = {
     # budget: 0 means "none" or "at once", by design.
     ("budget", "eps_anneal_frames", 0): "epsilon starts at eps_min",
     ("budget", "learning_starts", 0): "update from the first batch",
-    ("budget", "updates_per_episode", 0): "collect without updating (a throughput check)",
     ("budget", "checkpoint_every", 0): "0 = checkpoint at every evaluation",
     # algo: the edges of [0, 1] are meaningful.
     ("algo", "gamma", 0): "a myopic learner",
     ("algo", "eps_min", 0): "greedy after annealing",
+    ("algo", "updates_per_episode", 0): "collect without updating (a throughput check)",
     # env: off switches and free reward weights.
     ("env", "rho0", 0): "no potential field range",
     ("env", "mu", 0): "no repulsion",

@@ -9,5 +9,4 @@ eval_every: 4_000
 eval_episodes: 20
 eps_anneal_frames: 40_000
 learning_starts: 1_600
-updates_per_episode: 0.5
 checkpoint_every: 20_000

@@ -7,4 +7,3 @@ num_envs: 16
 eval_every: 50_000
 eps_anneal_frames: 500_000
 learning_starts: 1_600
-updates_per_episode: 1.0

@@ -8,4 +8,3 @@ eval_every: 800
 eval_episodes: 20
 eps_anneal_frames: 1600
 learning_starts: 400
-updates_per_episode: 0.25
