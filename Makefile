@@ -12,7 +12,9 @@ SCENARIOS ?= search,paper,unknown
 UAVS   ?= 3,4,5
 OUT    ?= runs
 
-.PHONY: install test lint format demo bench-env bench-train smoke reproduce report lock clean
+TRIALS ?= 16
+
+.PHONY: install test lint format demo bench-env bench-train smoke reproduce report tune lock clean
 
 install: $(STAMP)
 
@@ -54,6 +56,12 @@ reproduce: $(STAMP)
 
 smoke:
 	$(MAKE) reproduce BUDGET=smoke SEEDS=$(or $(SMOKE_SEEDS),0)
+
+# A resumable Optuna study of one learner on env=search (SPEC §7), then its trials CSV and
+# best values under results/tuning/. Every learner gets the same TRIALS and search space.
+tune: $(STAMP)
+	@test -n "$(ALGO)" || { echo "usage: make tune ALGO=<learner> [TRIALS=16] [JOBS=2]"; exit 2; }
+	$(PY) -m benchmarks.tune $(ALGO) --trials $(TRIALS) --jobs $(JOBS)
 
 report: $(STAMP)
 	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)

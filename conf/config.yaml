@@ -8,6 +8,9 @@ defaults:
   - algo: podqn
   - budget: default
   - logger: csv
+  # hparams=paper puts the paper's Table 1 settings over a learner's tuned defaults.
+  - hparams: tuned
+  - optional hparams_by_algo: ${hparams}_${algo}
   - _self_
 
 hydra:

@@ -28,7 +28,7 @@ hydra:
     n_trials: 16
     n_jobs: 2
     sampler:
-      seed: 74
+      seed: 74  # benchmarks/tune.py adds the trials already done when resuming
       n_startup_trials: 6
     custom_search_space: benchmarks.tune_space.target_update_space
     params:
