@@ -3,8 +3,9 @@
 Each curve is the mean over seeds of the greedy evaluation (eval.csv) against
 environment frames. Seeds are aligned on the union of their evaluation frames, linearly
 interpolated, over the frame range every seed covers (no extrapolation). The shaded band
-is a 95% percentile-bootstrap CI of the mean with 3 or more seeds, the min-max over seeds
-with 2, and absent with 1; the figure's subtitle says which bands it shows.
+is a 95% bootstrap CI of the mean at each frame (rliable, `benchmarks.statistics`) with 3
+or more seeds, the min-max over seeds with 2, and absent with 1; the figure's caption
+says which bands it shows.
 
 Figures are drawn with the object-oriented Agg API (no pyplot, no global state), so
 rendering works headless and in threads. Colours are the Okabe-Ito colour-blind-safe
@@ -26,13 +27,13 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import EngFormatter
 
 from algos.registry import ALGORITHMS, base_name
+from benchmarks import statistics
 from benchmarks.paper_numbers import display_name
-from benchmarks.report import bootstrap_mean_ci
 
 DPI = 150
 FIG9_SIZE_IN = (11.0, 11.5)
 FIG10_SIZE_IN = (11.0, 4.6)
-CURVE_BOOTSTRAP_RESAMPLES = 2_000  # per evaluation point; plenty for a drawn band
+CURVE_BOOTSTRAP_RESAMPLES = 1_000  # at most, for a drawn band; the tables' CIs use `--reps`
 CURVE_METRICS = (("targets_found", "Targets found"), ("episode_reward", "Episode reward (team)"))
 BAND_ALPHA = 0.16
 
@@ -74,14 +75,21 @@ class CurveBand:
     band: str
 
 
-def aggregate_curves(curves: Sequence[pd.DataFrame], metric: str) -> CurveBand | None:
-    """Align seeds' curves on shared frames and reduce them; None if they do not overlap."""
+def shared_frames(curves: Sequence[pd.DataFrame]) -> np.ndarray:
+    """The union of the curves' evaluation frames within the range every curve covers."""
     if not curves:
-        return None
+        return np.empty(0)
     start = max(float(c["frames"].iloc[0]) for c in curves)
     stop = min(float(c["frames"].iloc[-1]) for c in curves)
     frames = np.unique(np.concatenate([c["frames"].to_numpy(dtype=float) for c in curves]))
-    frames = frames[(frames >= start) & (frames <= stop)]
+    return frames[(frames >= start) & (frames <= stop)]
+
+
+def aggregate_curves(
+    curves: Sequence[pd.DataFrame], metric: str, reps: int = CURVE_BOOTSTRAP_RESAMPLES
+) -> CurveBand | None:
+    """Align seeds' curves on shared frames and reduce them; None if they do not overlap."""
+    frames = shared_frames(curves)
     if frames.size == 0:
         return None
     values = np.stack(
@@ -89,7 +97,13 @@ def aggregate_curves(curves: Sequence[pd.DataFrame], metric: str) -> CurveBand |
     )
     mean = values.mean(axis=0)
     if len(curves) >= 3:
-        low, high = bootstrap_mean_ci(values, axis=0, n_resamples=CURVE_BOOTSTRAP_RESAMPLES)
+        # Seeds x frames is rliable's runs x tasks: each frame's seeds resampled alone.
+        _, ci = statistics.interval_estimates(
+            {"curve": values}, statistics.column_means, min(reps, CURVE_BOOTSTRAP_RESAMPLES)
+        )
+        low, high = ci["curve"]
+        constant = np.ptp(values, axis=0) == 0  # exact; keep float noise out of the band
+        low, high = np.where(constant, mean, low), np.where(constant, mean, high)
         band = "ci"
     elif len(curves) == 2:
         low, high, band = values.min(axis=0), values.max(axis=0), "minmax"
@@ -98,7 +112,7 @@ def aggregate_curves(curves: Sequence[pd.DataFrame], metric: str) -> CurveBand |
     return CurveBand(frames, mean, np.asarray(low), np.asarray(high), len(curves), band)
 
 
-def _draw(axes: Axes, curve: CurveBand, style: LineStyle, label: str) -> None:
+def draw(axes: Axes, curve: CurveBand, style: LineStyle, label: str) -> None:
     """One mean line and its shaded band."""
     axes.plot(
         curve.frames,
@@ -122,7 +136,7 @@ def _draw(axes: Axes, curve: CurveBand, style: LineStyle, label: str) -> None:
         )
 
 
-def _style_axes(axes: Axes, title: str, ylabel: str, empty_note: str | None) -> None:
+def style_axes(axes: Axes, title: str, ylabel: str, empty_note: str | None) -> None:
     """Title, labels, grid and a frame-count formatter; a note if nothing was drawn."""
     axes.set_title(title, loc="left", fontsize=11)
     axes.set_xlabel("Environment frames")
@@ -150,7 +164,7 @@ def _band_caption(bands: Sequence[CurveBand]) -> str:
     seeds = sorted({b.n_seeds for b in bands})
     seed_text = f"{seeds[0]}" if len(seeds) == 1 else f"{seeds[0]}-{seeds[-1]}"
     parts = {
-        "ci": "95% bootstrap CI of the mean (≥3 seeds)",
+        "ci": "95% bootstrap CI of the mean over seeds (rliable; ≥3 seeds)",
         "minmax": "min-max over seeds (2 seeds)",
         "none": "no band (1 seed)",
     }
@@ -158,14 +172,14 @@ def _band_caption(bands: Sequence[CurveBand]) -> str:
     return f"Lines: mean over {seed_text} seeds of the greedy evaluation. Shaded: {shaded}."
 
 
-def _png_bytes(figure: Figure) -> bytes:
+def png_bytes(figure: Figure) -> bytes:
     """The figure as PNG bytes at `DPI` (size fixed by the figure size, not cropped)."""
     buffer = io.BytesIO()
     figure.savefig(buffer, format="png", dpi=DPI, facecolor="white")
     return buffer.getvalue()
 
 
-def _algo_style(algo: str, index: int) -> LineStyle:
+def algo_style(algo: str, index: int) -> LineStyle:
     """The registry entry's style (dashed if it does not learn); a variant label
     (`dqn@algo.lr=...`) or an unknown entry gets a spare colour, dotted."""
     cls = ALGORITHMS.get(algo)
@@ -183,6 +197,7 @@ def render_fig9(
     algos: Sequence[str],
     n_uavs: Sequence[int],
     context: str = "",
+    reps: int = CURVE_BOOTSTRAP_RESAMPLES,
 ) -> bytes:
     """Figure 9: rows = UAV counts, columns = targets found / episode reward, a line per algo."""
     figure = Figure(
@@ -197,20 +212,20 @@ def render_fig9(
             axes = grid[row, column]
             before = len(drawn)
             for index, algo in enumerate(algos):
-                curve = aggregate_curves(curves.get((algo, n), ()), metric)
+                curve = aggregate_curves(curves.get((algo, n), ()), metric, reps)
                 if curve is not None:
-                    _draw(axes, curve, _algo_style(algo, index), display_name(algo))
+                    draw(axes, curve, algo_style(algo, index), display_name(algo))
                     drawn.append(curve)
             panel = chr(ord("a") + row * len(CURVE_METRICS) + column)
             note = None if len(drawn) > before else "no finished runs"
-            _style_axes(axes, f"({panel}) {n} UAVs: {label.lower()}", label, note)
+            style_axes(axes, f"({panel}) {n} UAVs: {label.lower()}", label, note)
             if row < len(n_uavs) - 1:
                 axes.set_xlabel("")
     handles = [
         Line2D([], [], color=s.colour, linestyle=s.dashes, linewidth=s.width, label=display_name(a))
         for i, a in enumerate(algos)
         if any(curves.get((a, n)) for n in n_uavs)
-        for s in [_algo_style(a, i)]
+        for s in [algo_style(a, i)]
     ]
     title = "Training curves per algorithm (layout of the paper's Figure 9)"
     if context:
@@ -230,7 +245,7 @@ def render_fig9(
         figure.suptitle(title, fontsize=13, fontweight="bold")
     if drawn:
         figure.supxlabel(_band_caption(drawn), fontsize=9.5, color="#444444")
-    return _png_bytes(figure)
+    return png_bytes(figure)
 
 
 def render_fig10(
@@ -238,6 +253,7 @@ def render_fig10(
     n_uavs: Sequence[int],
     context: str = "",
     algo: str = "podqn",
+    reps: int = CURVE_BOOTSTRAP_RESAMPLES,
 ) -> bytes:
     """Figure 10: one algorithm (PODQN) across UAV counts, a line per UAV count."""
     figure = Figure(figsize=FIG10_SIZE_IN, layout="constrained")
@@ -247,13 +263,13 @@ def render_fig10(
         axes = grid[0, column]
         before = len(drawn)
         for index, n in enumerate(n_uavs):
-            curve = aggregate_curves(curves.get((algo, n), ()), metric)
+            curve = aggregate_curves(curves.get((algo, n), ()), metric, reps)
             if curve is not None:
                 colour = (N_UAVS_COLOURS + EXTRA_COLOURS)[index % 6]
-                _draw(axes, curve, LineStyle(colour, width=2.0), f"{n} UAVs")
+                draw(axes, curve, LineStyle(colour, width=2.0), f"{n} UAVs")
                 drawn.append(curve)
         note = None if len(drawn) > before else f"no finished {display_name(algo)} runs"
-        _style_axes(axes, f"({chr(ord('a') + column)}) {label}", label, note)
+        style_axes(axes, f"({chr(ord('a') + column)}) {label}", label, note)
         if len(drawn) > before:
             axes.legend(frameon=False, fontsize=10)
     suffix = f": {context}" if context else ""
@@ -264,4 +280,7 @@ def render_fig10(
     )
     if drawn:
         figure.supxlabel(_band_caption(drawn), fontsize=9.5, color="#444444")
-    return _png_bytes(figure)
+    return png_bytes(figure)
+
+
+_algo_style = algo_style  # the name the registry tests use

@@ -13,12 +13,13 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from benchmarks import plots, report
+from benchmarks import plots, report, statistics, table4
 from benchmarks.paper_numbers import ALGOS, N_UAVS, TABLE4
 from benchmarks.report import build_report, main
 from benchmarks.sweep_runs import CorruptRunError
 
 EVAL_FRAMES = tuple(range(0, 10_001, 1_000))
+REPS = 200  # bootstrap resamples: enough to test the plumbing, fast on two cores
 PAPER_SEVEN = ("random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn")
 
 # SPEC §5, copied verbatim: the paper column must match this transcription.
@@ -130,12 +131,19 @@ def make_full_sweep(sweep: Path, seeds: Sequence[int] = (0, 1, 2)) -> None:
 
 
 def table_cell(
-    table: pd.DataFrame, n: int, metric: str, statistic: str, algo: str, scenario: str = "paper"
+    table: pd.DataFrame,
+    n: int,
+    metric: str,
+    statistic: str,
+    algo: str,
+    scenario: str = "paper",
+    evaluation: str = "final",
 ) -> float:
-    """One value of table4.csv as read back from disk."""
+    """One value of table4.csv as read back from disk (by default of final evaluations)."""
     row = table[
         (table["scenario"] == scenario)
         & (table["n_uavs"] == n)
+        & (table["evaluation"] == evaluation)
         & (table["metric"] == metric)
         & (table["statistic"] == statistic)
     ]
@@ -155,7 +163,7 @@ def full_report(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """A complete 7 x 3 x 3-seed sweep, reported once into its own folder."""
     sweep = tmp_path_factory.mktemp("sweep")
     make_full_sweep(sweep)
-    build_report(sweep)
+    build_report(sweep, reps=REPS)
     return sweep
 
 
@@ -172,9 +180,18 @@ def test_results_csv_has_one_row_per_finished_run(full_report: Path) -> None:
 
 def test_table4_covers_every_cell_of_a_complete_grid(full_report: Path) -> None:
     table = pd.read_csv(full_report / "table4.csv")
-    assert list(table.columns) == ["scenario", "n_uavs", "metric", "statistic", *ALGOS]
-    assert len(table) == len(N_UAVS) * len(report.TABLE_METRICS) * len(report.STATISTICS)
-    measured = table[table["metric"] != "normalised_score"]  # needs references: none here
+    assert list(table.columns) == [
+        "scenario",
+        "n_uavs",
+        "evaluation",
+        "metric",
+        "statistic",
+        *ALGOS,
+    ]
+    assert len(table) == len(N_UAVS) * len(table4.EVALUATIONS) * len(table4.TABLE_METRICS) * len(
+        table4.STATISTICS
+    )
+    measured = table[table["evaluation"] != "absolute"]  # only with --absolute
     seeds = measured[measured["statistic"] == "n_seeds"]
     assert (seeds[list(ALGOS)] == 3).all().all()
     means = measured[measured["statistic"] == "mean"]
@@ -204,7 +221,7 @@ def test_table4_mean_std_ci_iqm_on_known_values(tmp_path: Path) -> None:
         make_run(tmp_path, "podqn", 3, seed, final_targets=value)
     for seed in range(4):
         make_run(tmp_path, "dqn", 3, seed, final_targets=7.5)  # identical seeds
-    build_report(tmp_path, algos=["dqn", "podqn"], n_uavs=[3])
+    build_report(tmp_path, algos=["dqn", "podqn"], n_uavs=[3], reps=REPS)
     table = pd.read_csv(tmp_path / "table4.csv")
     mean = table_cell(table, 3, "targets_found", "mean", "podqn")
     assert mean == pytest.approx(np.mean(values))
@@ -221,14 +238,14 @@ def test_table4_mean_std_ci_iqm_on_known_values(tmp_path: Path) -> None:
 
 
 def test_iqm_trims_a_quarter_from_each_end() -> None:
-    stats = report.cell_statistics([1, 2, 3, 4, 5, 6, 7, 100])
+    (stats,) = statistics.cell_statistics(np.array([1, 2, 3, 4, 5, 6, 7, 100]), REPS)
     assert stats["iqm"] == pytest.approx(4.5)  # mean of 3, 4, 5, 6
     assert stats["mean"] == pytest.approx(16.0)
 
 
 def test_single_seed_collapses_ci_and_leaves_std_empty(tmp_path: Path) -> None:
     make_run(tmp_path, "vdn", 5, 0, final_targets=9.25)
-    result = build_report(tmp_path, algos=["vdn"], n_uavs=[5])
+    result = build_report(tmp_path, algos=["vdn"], n_uavs=[5], reps=REPS)
     table = pd.read_csv(tmp_path / "table4.csv")
     for statistic in ("mean", "ci_low", "ci_high", "iqm"):
         assert table_cell(table, 5, "targets_found", statistic, "vdn") == 9.25
@@ -236,9 +253,13 @@ def test_single_seed_collapses_ci_and_leaves_std_empty(tmp_path: Path) -> None:
     assert "9.25 ± n/a [9.25, 9.25]" in result.markdown
 
 
-def test_bootstrap_is_reproducible() -> None:
-    values = np.array([3.0, 9.0, 4.0, 11.0, 6.0])
-    assert report.bootstrap_mean_ci(values) == report.bootstrap_mean_ci(values)
+def test_bootstrap_is_reproducible_and_leaves_numpy_alone() -> None:
+    values = np.array([[3.0], [9.0], [4.0], [11.0], [6.0]])
+    np.random.seed(5)
+    before = np.random.get_state()[1].copy()
+    first = statistics.cell_statistics(values, REPS)
+    assert (np.random.get_state()[1] == before).all()  # the global RNG is restored
+    assert statistics.cell_statistics(values, REPS) == first
 
 
 def test_missing_and_partial_runs_are_reported_by_name(
@@ -250,7 +271,7 @@ def test_missing_and_partial_runs_are_reported_by_name(
     make_run(tmp_path, "podqn", 3, 2, status=None)  # interrupted: no summary.json
     make_run(tmp_path, "dqn", 3, 2, status="running")
     (tmp_path / "paper" / "qmix" / "n3" / "seed0").mkdir(parents=True)  # created, nothing written
-    build_report(tmp_path, n_uavs=[3])
+    build_report(tmp_path, n_uavs=[3], reps=REPS)
     err = capsys.readouterr().err
     listed = (tmp_path / "missing.txt").read_text()
     for name in (
@@ -272,7 +293,7 @@ def test_missing_and_partial_runs_are_reported_by_name(
     assert table_cell(table, 3, "targets_found", "n_seeds", "podqn") == 2
     assert table_cell(table, 3, "targets_found", "n_seeds", "vdn") == 0
     assert np.isnan(table_cell(table, 3, "targets_found", "mean", "vdn"))
-    assert "| VDN | — | — | 8.5 |" in (tmp_path / "table4.md").read_text()
+    assert "| VDN | — | — | — | 8.5 |" in (tmp_path / "table4.md").read_text()
 
 
 @pytest.mark.parametrize(
@@ -338,20 +359,30 @@ def test_cli_exits_2_on_a_corrupt_folder(
 
 
 def test_cli_prints_the_markdown_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    make_run(tmp_path, "podqn", 4, 0, final_targets=14.0)
+    curve = learning_curve(14.0, 0)
+    curve.loc[curve.index[-5:], "targets_found"] = [13.0, 13.5, 14.0, 14.5, 14.0]
+    make_run(tmp_path, "podqn", 4, 0, curve=curve)
     out = tmp_path / "report"
-    assert main([str(tmp_path), "--out", str(out), "--algos", "podqn", "--n-uavs", "4"]) == 0
+    argv = [str(tmp_path), "--out", str(out), "--algos", "podqn", "--n-uavs", "4"]
+    assert main([*argv, "--reps", str(REPS)]) == 0
     stdout = capsys.readouterr().out
     assert "### paper: 4 UAVs" in stdout
-    assert "| PODQN | — | **14.00 ± n/a [14.00, 14.00]** | 14.9 |" in stdout
+    # Score: the last 5 evaluations' mean (13.8); final: 14.0, beside the paper's 14.9.
+    assert "| PODQN | — | **13.80 ± n/a [13.80, 13.80]** | 14.00 ± n/a [14.00, 14.00] | 14.9 |" in (
+        stdout
+    )
+    assert "## Aggregates over scenarios and UAV counts (rliable)" in stdout
     assert {p.name for p in out.iterdir()} == {
         "results.csv",
         "table4.csv",
         "table4.md",
+        "aggregate.csv",
+        "aggregate.md",
         "fig9_paper.png",
         "fig10_paper.png",
+        "marl_eval.json",
         "missing.txt",
-    }
+    }  # no random or reference runs: no normalised score, so no rliable figures
 
 
 def test_figures_are_written_with_the_expected_size(full_report: Path) -> None:
@@ -367,12 +398,12 @@ def test_figures_are_written_with_the_expected_size(full_report: Path) -> None:
 def test_rerunning_overwrites_cleanly(tmp_path: Path) -> None:
     make_run(tmp_path, "podqn", 3, 0, final_targets=10.0)
     make_run(tmp_path, "podqn", 3, 1, final_targets=12.0)
-    build_report(tmp_path, algos=["podqn"], n_uavs=[3])
+    build_report(tmp_path, algos=["podqn"], n_uavs=[3], reps=REPS)
     first = {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()}
-    build_report(tmp_path, algos=["podqn"], n_uavs=[3])
+    build_report(tmp_path, algos=["podqn"], n_uavs=[3], reps=REPS)
     assert {p.name: p.read_bytes() for p in tmp_path.iterdir() if p.is_file()} == first
     make_run(tmp_path, "podqn", 3, 1, final_targets=14.0)
-    build_report(tmp_path, algos=["podqn"], n_uavs=[3])
+    build_report(tmp_path, algos=["podqn"], n_uavs=[3], reps=REPS)
     table = pd.read_csv(tmp_path / "table4.csv")
     assert table_cell(table, 3, "targets_found", "mean", "podqn") == pytest.approx(12.0)
     assert not [p for p in tmp_path.iterdir() if p.name.endswith(".tmp")]
@@ -393,7 +424,7 @@ def test_curves_align_on_shared_frames_without_extrapolating() -> None:
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.floats(-2000, 2000, allow_nan=False), min_size=1, max_size=12))
 def test_cell_statistics_stay_within_the_data(values: list[float]) -> None:
-    cell = report.cell_statistics(values)
+    (cell,) = statistics.cell_statistics(np.array(values), REPS)
     low, high = min(values), max(values)
     tolerance = 1e-9 * (1 + abs(low) + abs(high))
     assert low - tolerance <= cell["ci_low"] <= cell["ci_high"] <= high + tolerance
@@ -405,7 +436,7 @@ def test_scenarios_share_one_sweep_and_one_table(tmp_path: Path) -> None:
     for scenario, offset in (("paper", 0.0), ("search", 2.0)):
         for seed in (0, 1):
             make_run(tmp_path, "dqn", 3, seed, final_targets=8 + offset, scenario=scenario)
-    result = build_report(tmp_path, algos=["dqn"], n_uavs=[3])
+    result = build_report(tmp_path, algos=["dqn"], n_uavs=[3], reps=REPS)
     table = pd.read_csv(tmp_path / "table4.csv")
     assert sorted(set(table["scenario"])) == ["paper", "search"]
     assert table_cell(table, 3, "targets_found", "mean", "dqn", "search") == 10.0
@@ -413,6 +444,8 @@ def test_scenarios_share_one_sweep_and_one_table(tmp_path: Path) -> None:
     # The paper's numbers stand beside the paper scenario only.
     assert table_cell(table, 3, "targets_found", "paper", "dqn", "paper") == 5.9
     assert np.isnan(table_cell(table, 3, "targets_found", "paper", "dqn", "search"))
+    # The paper's numbers are final evaluations: they stand beside those only.
+    assert np.isnan(table_cell(table, 3, "targets_found", "paper", "dqn", evaluation="last"))
     assert "### paper: 3 UAVs" in result.markdown and "### search: 3 UAVs" in result.markdown
     assert {"fig9_paper.png", "fig9_search.png"} <= {p.name for p in tmp_path.iterdir()}
 
@@ -425,7 +458,7 @@ def test_normalised_score_uses_random_and_the_best_reference_of_the_same_cell(
     for algo, (seed0, seed1) in finals.items():
         make_run(tmp_path, algo, 3, 0, final_targets=seed0, scenario="search")
         make_run(tmp_path, algo, 3, 1, final_targets=seed1, scenario="search")
-    build_report(tmp_path, algos=list(finals), n_uavs=[3])
+    build_report(tmp_path, algos=list(finals), n_uavs=[3], reps=REPS)
     results = pd.read_csv(tmp_path / "results.csv").set_index(["algo", "seed"])
     # random's mean is 7, the best reference (prior_seek) has mean 14: a span of 7.
     assert results.loc[("dqn", 0), "final_normalised_score"] == pytest.approx((12 - 7) / 7)
@@ -440,9 +473,10 @@ def test_normalised_score_uses_random_and_the_best_reference_of_the_same_cell(
 def test_normalised_score_is_empty_without_random_or_a_reference(tmp_path: Path) -> None:
     make_run(tmp_path, "dqn", 3, 0, final_targets=12.0)
     make_run(tmp_path, "random", 3, 0, final_targets=7.0)
-    build_report(tmp_path, algos=["dqn", "random"], n_uavs=[3])
+    build_report(tmp_path, algos=["dqn", "random"], n_uavs=[3], reps=REPS)
     results = pd.read_csv(tmp_path / "results.csv")
-    assert results["final_normalised_score"].isna().all()
+    for evaluation in ("last", "final", "best"):
+        assert results[f"{evaluation}_normalised_score"].isna().all()
 
 
 def test_a_cell_mixing_configs_is_refused_naming_both_folders(tmp_path: Path) -> None:
@@ -456,7 +490,7 @@ def test_a_cell_mixing_configs_is_refused_naming_both_folders(tmp_path: Path) ->
 def test_variant_labels_are_their_own_rows(tmp_path: Path) -> None:
     make_run(tmp_path, "dqn", 3, 0, final_targets=9.0)
     make_run(tmp_path, "dqn@algo.lr=0.001", 3, 0, final_targets=11.0)
-    result = build_report(tmp_path, n_uavs=[3])
+    result = build_report(tmp_path, n_uavs=[3], reps=REPS)
     table = pd.read_csv(tmp_path / "table4.csv")
     assert table_cell(table, 3, "targets_found", "mean", "dqn@algo.lr=0.001") == 11.0
     assert table_cell(table, 3, "targets_found", "mean", "dqn") == 9.0
@@ -467,7 +501,10 @@ def test_a_metric_that_a_run_predates_reads_as_nan(tmp_path: Path) -> None:
     run_dir = make_run(tmp_path, "dqn", 3, 0, final_targets=9.0)
     _drop_eval_column(run_dir, "episode_length")
     _edit_summary(run_dir, lambda s: [s[g].pop("episode_length") for g in ("final", "best")])
-    build_report(tmp_path, algos=["dqn"], n_uavs=[3])
+    build_report(tmp_path, algos=["dqn"], n_uavs=[3], reps=REPS)
     results = pd.read_csv(tmp_path / "results.csv")
     assert np.isnan(results["final_episode_length"].item())
+    assert np.isnan(results["last_episode_length"].item())
+    table = pd.read_csv(tmp_path / "table4.csv")
+    assert table_cell(table, 3, "episode_length", "n_seeds", "dqn", evaluation="last") == 0
     assert results["final_targets_found"].item() == 9.0

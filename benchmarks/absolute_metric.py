@@ -1,0 +1,122 @@
+"""The absolute metric of each run: its policy re-evaluated on 10x the evaluation episodes.
+
+Gorsane et al. (2022) recommend, besides the evaluation curve, an "absolute metric":
+the best policy found during training, re-evaluated on 10 times the evaluation episodes.
+The trainer keeps no best checkpoint (its `checkpoint.pt` is overwritten as training
+goes on and, once the run is finished, holds the *final* policy), so the absolute metric
+here is the **final policy re-evaluated on 10x the evaluation episodes**, on an env
+seeded apart from both the training stream and the evaluation stream (so its episodes
+are not the ones a curve point was measured on). It estimates the final performance
+with a tenth of the sampling noise; it is not Gorsane's best-policy number.
+
+Re-evaluation loads torch, builds the env and the policy from the run's `config.yaml`
+and `checkpoint.pt` and runs `EPISODES_FACTOR * budget.eval_episodes` greedy episodes
+(`algos.evaluation.evaluate`). Results are cached in `<out>/absolute_metric.json`, keyed
+by run folder and the checkpoint's SHA-256, so re-running a report costs nothing.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from algos.run_folder import METRICS, atomic_write_text
+from benchmarks.sweep_runs import CorruptRunError, FinishedRun, RunKey
+
+EPISODES_FACTOR = 10
+SEED_OFFSET = 2_000_029  # seed + this: neither training (seed) nor evaluation (seed + 1_000_003)
+CACHE_FILE = "absolute_metric.json"
+
+
+def load_config(run_dir: Path) -> Any:
+    """The run's typed `TrainConfig`, rebuilt from its resolved `config.yaml`."""
+    from omegaconf import OmegaConf
+
+    from algos.registry import get_algorithm
+    from conf.schema import BudgetConfig, EnvConfig, LoggerConfig, TrainConfig
+
+    raw = OmegaConf.to_container(OmegaConf.load(run_dir / "config.yaml"))
+    algo_cls = get_algorithm(raw["algo"]["name"])
+    schemas = {
+        "env": EnvConfig,
+        "algo": algo_cls.config_class(name=algo_cls.name),
+        "budget": BudgetConfig,
+        "logger": LoggerConfig,
+    }
+    sections = {
+        key: OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(schema), raw[key]))
+        for key, schema in schemas.items()
+    }
+    return TrainConfig(**sections, **{k: v for k, v in raw.items() if k not in schemas})
+
+
+def measure(
+    run_dir: Path, episodes_factor: int = EPISODES_FACTOR, seed_offset: int = SEED_OFFSET
+) -> dict[str, float]:
+    """The final policy of a finished run on `episodes_factor` x its evaluation episodes.
+
+    With factor 1 and the trainer's `EVAL_SEED_OFFSET` it repeats the run's final
+    evaluation exactly (tested): the policy is the one that was evaluated."""
+    import torch
+
+    from algos import trainer
+    from algos.evaluation import evaluate
+    from algos.registry import get_algorithm
+
+    cfg = load_config(run_dir)
+    checkpoint = torch.load(run_dir / "checkpoint.pt", map_location="cpu", weights_only=False)
+    device = torch.device("cpu")
+    torch.manual_seed(cfg.seed)  # network initialisation: overwritten by the checkpoint
+    seed = cfg.seed + seed_offset
+    env = trainer.make_env(cfg, episodes_factor * cfg.budget.eval_episodes, seed, device)
+    algo = get_algorithm(cfg.algo.name)(cfg.algo, env)
+    actor, _, _ = trainer.make_policy(algo, device)
+    if algo.learns:
+        # The trainer checkpoints the loss module, whose parameters are the actor's.
+        loss_module, _, _ = trainer.make_learner(cfg, algo, actor, device)
+        loss_module.load_state_dict(checkpoint["loss"])
+    metrics = evaluate(actor, trainer.with_transforms(env, algo), seed, cfg.env.t_limit)
+    return {m: float(metrics[m]) for m in METRICS}
+
+
+def _sha256(path: Path) -> str:
+    digest = hashlib.sha256()
+    with path.open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def measure_all(runs: Sequence[FinishedRun], out_dir: Path) -> dict[RunKey, dict[str, float]]:
+    """Every run's absolute metric, from the cache where its checkpoint is unchanged."""
+    cache_path = Path(out_dir) / CACHE_FILE
+    cache: dict[str, Any] = {}
+    if cache_path.is_file():
+        try:
+            cache = json.loads(cache_path.read_text(encoding="utf-8"))
+        except json.JSONDecodeError:
+            cache = {}  # a damaged cache is only a cache: measure again
+    measured: dict[RunKey, dict[str, float]] = {}
+    for run in runs:
+        checkpoint = run.path / "checkpoint.pt"
+        if not checkpoint.is_file():
+            raise CorruptRunError(
+                run.path, "summary.json says finished but checkpoint.pt is missing"
+            )
+        digest = _sha256(checkpoint)
+        entry = cache.get(run.key.name)
+        if not (isinstance(entry, dict) and entry.get("checkpoint_sha256") == digest):
+            try:
+                metrics = measure(run.path)
+            except Exception as error:  # an unreadable checkpoint or config names its folder
+                raise CorruptRunError(
+                    run.path, f"cannot re-evaluate its checkpoint ({error})"
+                ) from error
+            entry = {"checkpoint_sha256": digest, "episodes_factor": EPISODES_FACTOR, **metrics}
+            cache[run.key.name] = entry
+            atomic_write_text(cache_path, json.dumps(cache, indent=1, sort_keys=True) + "\n")
+        measured[run.key] = {m: float(entry[m]) for m in METRICS}
+    return measured
