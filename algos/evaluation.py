@@ -1,34 +1,77 @@
-"""Greedy evaluation (SPEC §4): N episodes on a separately seeded env, epsilon 0."""
+"""Greedy evaluation (SPEC §4): N episodes on a separately seeded env, epsilon 0.
+
+`greedy_rollout` is the one place the evaluation episodes are played; `evaluate` scores
+them and `benchmarks.replay` (and the trainer's logged video) draws them, so episode k
+of a replay is exactly episode k of the run's evaluation.
+"""
 
 from __future__ import annotations
 
 import torch
+from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 
 @torch.no_grad()
-def evaluate(actor: TensorDictModuleBase, env: EnvBase, seed: int, t_limit: int) -> dict:
-    """Mean targets found, team episode reward, success rate and episode length.
+def greedy_rollout(
+    actor: TensorDictModuleBase, env: EnvBase, seed: int, t_limit: int
+) -> TensorDictBase:
+    """One greedy episode per batch row, `[B, t_limit]` (rows that end early auto-reset).
 
-    The env holds one episode per batch row. It is reseeded with the same seed at every
-    evaluation, so every evaluation of every algorithm sees the same target layouts
-    (common random numbers make curves comparable and less noisy).
+    The env is reseeded with the same seed every time, so every evaluation of every
+    algorithm sees the same target layouts (common random numbers make curves comparable
+    and less noisy).
     """
     env.set_seed(seed)
     with set_exploration_type(ExplorationType.DETERMINISTIC):
-        rollout = env.rollout(
+        return env.rollout(
             max_steps=t_limit, policy=actor, break_when_any_done=False, auto_cast_to_device=True
         )
-    done = rollout.get(("next", "done")).squeeze(-1)  # [B, T]; each row ends by t_limit
-    first_end = done.to(torch.int8).argmax(dim=-1)
-    rows = torch.arange(done.shape[0], device=done.device)
+
+
+def first_episode_end(rollout: TensorDictBase) -> torch.Tensor:
+    """Index `[B]` of the step at which each row's first episode ended (by t_limit)."""
+    done = rollout.get(("next", "done")).squeeze(-1)  # [B, T]
+    return done.to(torch.int8).argmax(dim=-1)
+
+
+def episode_stats(rollout: TensorDictBase) -> TensorDictBase:
+    """Each row's first-episode statistics `("stats", ...)` at its final step, `[B]`."""
+    first_end = first_episode_end(rollout)
+    rows = torch.arange(first_end.shape[0], device=first_end.device)
     stats = rollout.get(("next", "stats"))[rows, first_end]
-    found = stats.get("targets_found").squeeze(-1).float()
-    terminated = rollout.get(("next", "terminated")).squeeze(-1)[rows, first_end]
+    stats.set("terminated", rollout.get(("next", "terminated"))[rows, first_end])
+    return stats
+
+
+def evaluate(actor: TensorDictModuleBase, env: EnvBase, seed: int, t_limit: int) -> dict:
+    """Mean targets found, team episode reward, success rate and episode length."""
+    stats = episode_stats(greedy_rollout(actor, env, seed, t_limit))
     return {
-        "targets_found": found.mean().item(),
+        "targets_found": stats.get("targets_found").squeeze(-1).float().mean().item(),
         "episode_reward": stats.get("episode_reward").float().mean().item(),
-        "success_rate": terminated.float().mean().item(),
+        "success_rate": stats.get("terminated").squeeze(-1).float().mean().item(),
         "episode_length": stats.get("episode_length").float().mean().item(),
     }
+
+
+def episode_states(rollout: TensorDictBase, row: int) -> torch.Tensor:
+    """Row `row`'s first episode as global states `[steps + 1, 4n + 3m]`: the reset state,
+    then the state after every step (what `envs.animation.trace_from_states` draws)."""
+    end = int(first_episode_end(rollout)[row])
+    return torch.cat(
+        (rollout.get("state")[row, :1], rollout.get(("next", "state"))[row, : end + 1])
+    )
+
+
+def evaluation_video(
+    actor: TensorDictModuleBase, env: EnvBase, seed: int, t_limit: int, label: str, row: int = 0
+):
+    """Frames `[F, H, W, 3]` (uint8) of evaluation episode `row`, as `benchmarks.replay`
+    draws it; for a logger's video of the final policy."""
+    from envs.animation import SearchAnimation, trace_from_states  # matplotlib: only here
+
+    states = episode_states(greedy_rollout(actor, env, seed, t_limit), row)
+    config = getattr(env, "base_env", env).config
+    return SearchAnimation([(trace_from_states(states, config), label)], config).frames()
