@@ -30,7 +30,7 @@ from torchrl.envs import Compose, EnvBase, TransformedEnv
 from tqdm.auto import tqdm
 
 from algos.base import Algorithm, LearnerConfig, loss_weights_from_mask
-from algos.evaluation import evaluate
+from algos.evaluation import evaluate, evaluation_video
 from algos.registry import get_algorithm
 from algos.run_folder import (
     EVAL_COLUMNS,
@@ -312,6 +312,10 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     collector.shutdown()
     if checkpoint is None and remaining <= 0:
         save_checkpoint()
+    if logger.wants_video:  # the final policy's first evaluation episode, as replay draws it
+        label = f"{cfg.algo.name}, {cfg.env.name}, n={cfg.env.n_uavs}, seed {cfg.seed}"
+        frames = evaluation_video(actor, eval_env, eval_seed, t_limit, label)
+        logger.log_video(frames, step=state["frames"])
     summary = make_summary(cfg, state, device, fingerprint(config))
     run.write_summary(summary)
     logger.finish()
