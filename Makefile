@@ -36,7 +36,7 @@ format: $(STAMP)
 	$(PY) -m ruff check --fix .
 
 demo: $(STAMP)
-	$(PY) -m benchmarks.demo
+	$(PY) -m benchmarks.demo --animate
 
 bench-env: $(STAMP)
 	$(PY) -m benchmarks.env_throughput

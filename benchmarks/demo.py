@@ -1,10 +1,14 @@
 """Uniform-random-policy episodes on the PettingZoo env: a stats table and a rendered map.
 
     python -m benchmarks.demo [--episodes 5] [--n-uavs 3] [--seed 0] [--out demo/search_map.png]
+                              [--animate]
 
 Episode k is reset with seed `seed + k` and the actions come from a numpy generator
 seeded with `seed`, so the whole demo is reproducible. The PNG shows the final map of
-the first episode (trails, sensor circles, found and unfound targets).
+the first episode (trails, sensor circles, found and unfound targets). `--animate` (what
+`make demo` runs) also plays random actions and the `prior_seek` reference policy on the
+headline `search` scenario, on the same spawn and layout, and writes them side by side as
+`search_random_vs_prior_seek.gif` beside the PNG (`benchmarks.replay`).
 """
 
 from __future__ import annotations
@@ -66,6 +70,28 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
     return "\n".join(lines)
 
 
+def animate_search(out: Path, n_uavs: int, seed: int) -> tuple[Path, list[str]]:
+    """Random actions beside `prior_seek` on `env=search`: one GIF, two panels, the same
+    spawn and targets (evaluation episode 0 of run seed `seed`); returns (path, lines)."""
+    from algos.run_folder import atomic_write_bytes
+    from benchmarks.replay_run import ReplayPolicy, compose_scenario, play
+    from envs.animation import SearchAnimation
+
+    panels, lines = [], []
+    for algo in ("random", "prior_seek"):
+        cfg = compose_scenario(algo, "search", n_uavs, [f"seed={seed}"])
+        policy = ReplayPolicy.build(cfg, "composed from conf/", device="cpu")
+        result = play(policy, episodes=1)
+        panels.append((result.traces[0], policy.label))
+        lines.append(
+            f"{policy.label}: {result.targets_found[0]}/{result.n_targets} targets in "
+            f"{result.episode_length[0]} steps (mean over {result.batch} episodes: "
+            f"{sum(result.targets_found) / result.batch:.2f})"
+        )
+    atomic_write_bytes(out, SearchAnimation(panels, cfg.env).gif_bytes())
+    return out, lines
+
+
 def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """Run the demo; returns the per-episode statistics (also printed)."""
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
@@ -73,6 +99,9 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument("--n-uavs", type=int, default=3, help="number of UAVs")
     parser.add_argument("--seed", type=int, default=0, help="base seed (episode k uses seed+k)")
     parser.add_argument("--out", type=Path, default=Path("demo/search_map.png"), help="PNG path")
+    parser.add_argument(
+        "--animate", action="store_true", help="also a GIF: random vs prior_seek on env=search"
+    )
     args = parser.parse_args(argv)
     if args.episodes < 1:
         parser.error("--episodes must be >= 1")
@@ -94,6 +123,13 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     )
     print(format_table(rows))
     print(f"final map of episode 0 written to {args.out}")
+    if args.animate:
+        path, lines = animate_search(
+            args.out.parent / "search_random_vs_prior_seek.gif", args.n_uavs, args.seed
+        )
+        print("\nsearch scenario (random spawn), the same first episode for both policies:")
+        print("\n".join(f"  {line}" for line in lines))
+        print(f"animation written to {path}")
     return rows
 
 
