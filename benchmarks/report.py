@@ -398,6 +398,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--algos", nargs="+", help=f"default: {' '.join(ALGOS)} and any found")
     parser.add_argument("--n-uavs", nargs="+", help="default: 3 4 5")
     parser.add_argument("--seeds", nargs="+", help="default: every seed found")
+    parser.add_argument(
+        "--animations", action="store_true", help="also animations/<scenario>_<algo>_n<n>.gif"
+    )
     args = parser.parse_args(argv)
     try:
         n_uavs, seeds = _split(args.n_uavs, int), _split(args.seeds, int)
@@ -417,6 +420,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     print(report.markdown, end="")
     print(f"\nwrote {', '.join(OUTPUT_FILES)} to {report.out_dir}")
+    if args.animations:  # one GIF per algorithm of the headline scenario, first seed
+        from benchmarks.replay import animate_sweep
+
+        animate_sweep(args.sweep_dir, report.out_dir)
     return 0
 
 
