@@ -352,6 +352,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         help="re-evaluate each run's final checkpoint on 10x its evaluation episodes "
         "(cached in the output folder; see benchmarks.absolute_metric)",
     )
+    parser.add_argument(
+        "--animations", action="store_true", help="also animations/<scenario>_<algo>_n<n>.gif"
+    )
     args = parser.parse_args(argv)
     try:
         n_uavs, seeds = _split(args.n_uavs, int), _split(args.seeds, int)
@@ -375,6 +378,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     print(report.markdown, end="")
     print(f"\nwrote {', '.join(OUTPUT_FILES)} to {report.out_dir}")
+    if args.animations:  # one GIF per algorithm of the headline scenario, first seed
+        from benchmarks.replay import animate_sweep
+
+        animate_sweep(args.sweep_dir, report.out_dir)
     return 0
 
 
