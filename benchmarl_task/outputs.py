@@ -1,0 +1,157 @@
+"""The run-folder format of `algos.run_folder`, written from the BenchMARL venv.
+
+`algos.run_folder` cannot be imported here (importing `algos` needs the main stack), so
+its column lists are repeated and tests/test_benchmarl.py checks that they still agree.
+A run folder `<sweep>/<scenario>/benchmarl_<algorithm>/n<k>/seed<s>/` holds:
+
+    config.yaml    what was run: env, BenchMARL algorithm, model and experiment configs
+    eval.csv       EVAL_COLUMNS, one row per evaluation of our protocol, from frame 0
+    train.csv      TRAIN_COLUMNS, one row per BenchMARL iteration (NaN where n/a)
+    summary.json   every field `benchmarks.sweep_runs` requires, status "finished" last
+
+Every file is written to a temporary sibling and renamed, as the trainer does. The
+fingerprint is `conf.run_identity.fingerprint` (plain Python, importable anywhere).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import platform
+import tempfile
+import time
+import tomllib
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from conf.run_identity import config_differences
+
+EVAL_COLUMNS = (
+    "frames",
+    "episodes",
+    "updates",
+    "wall_time_s",
+    "targets_found",
+    "episode_reward",
+    "success_rate",
+    "episode_length",
+)
+TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
+METRICS = ("targets_found", "episode_reward", "success_rate", "episode_length")
+VERSION_PACKAGES = (
+    ("torch", "torch"),
+    ("torchrl", "torchrl"),
+    ("tensordict", "tensordict"),
+    ("benchmarl", "benchmarl"),
+    ("uav-search-bench", "uav_search_bench"),
+)
+
+
+class RunConfigMismatch(ValueError):
+    """The run folder holds a run of another config; the message lists the differences."""
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as handle:
+            handle.write(text)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
+
+
+def versions() -> dict[str, str]:
+    """Package versions; this suite's from pyproject.toml (it is not installed here)."""
+    found = {"python": platform.python_version()}
+    for package, key in VERSION_PACKAGES:
+        try:
+            found[key] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            found[key] = "unknown"
+    if found["uav_search_bench"] == "unknown" and PYPROJECT.is_file():
+        project = tomllib.loads(PYPROJECT.read_text(encoding="utf-8")).get("project", {})
+        found["uav_search_bench"] = str(project.get("version", "unknown"))
+    return found
+
+
+def summary_metrics(rows: list[dict[str, Any]]) -> tuple[dict[str, float], dict[str, float]]:
+    """(final, best) as the trainer picks them: the last row; max targets, then reward."""
+    final = {k: rows[-1][k] for k in METRICS}
+    best_row = max(rows, key=lambda r: (r["targets_found"], r["episode_reward"]))
+    return final, {k: best_row[k] for k in METRICS}
+
+
+class RunFolder:
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.config = self.path / "config.yaml"
+        self.eval_csv = self.path / "eval.csv"
+        self.train_csv = self.path / "train.csv"
+        self.summary = self.path / "summary.json"
+
+    def finished_summary(self) -> dict[str, Any] | None:
+        if not self.summary.is_file():
+            return None
+        summary = json.loads(self.summary.read_text(encoding="utf-8"))
+        return summary if summary.get("status") == "finished" else None
+
+    def claim(self, config: dict[str, Any], overwrite: bool = False) -> Path | None:
+        """Make this folder the home of a run of `config`, as `algos.run_folder` does.
+
+        A folder with another config raises `RunConfigMismatch`, or with `overwrite` is
+        renamed to `<name>.replaced-<time>` (returned); nothing is ever deleted. A folder
+        of the same config that did not finish is started again from scratch (BenchMARL
+        runs here write no checkpoint).
+        """
+        if not self.config.is_file():
+            return None
+        recorded = yaml.safe_load(self.config.read_text(encoding="utf-8")) or {}
+        differences = config_differences(recorded, config)
+        if not differences:
+            return None
+        if overwrite:
+            aside = self.path.with_name(
+                f"{self.path.name}.replaced-{time.strftime('%Y%m%d-%H%M%S')}"
+            )
+            self.path.rename(aside)
+            return aside
+        listed = "\n".join(
+            f"  {key}: recorded {old!r}, requested {new!r}" for key, old, new in differences
+        )
+        raise RunConfigMismatch(
+            f"run folder {self.path} holds a run of another config ({len(differences)} "
+            f"key(s) differ):\n{listed}\nUse another --out, or pass --overwrite to move the "
+            "old folder aside (it is renamed, never deleted)."
+        )
+
+    def write_config(self, config: dict[str, Any]) -> None:
+        atomic_write_text(self.config, yaml.safe_dump(config, sort_keys=False))
+
+    def write_progress(self, eval_rows: list[dict], train_rows: list[dict]) -> None:
+        write_csv(self.eval_csv, EVAL_COLUMNS, eval_rows)
+        write_csv(self.train_csv, TRAIN_COLUMNS, train_rows)
+
+    def write_summary(self, summary: dict[str, Any]) -> None:
+        atomic_write_text(self.summary, json.dumps(summary, indent=2, sort_keys=True) + "\n")
