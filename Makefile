@@ -11,8 +11,10 @@ ALGOS  ?= $(shell $(PY) -m algos.registry all)
 SCENARIOS ?= search,paper,unknown
 UAVS   ?= 3,4,5
 OUT    ?= runs
+comma  := ,
+space  := $(subst ,, )
 
-.PHONY: install test lint format demo bench-env bench-train smoke reproduce report lock clean
+.PHONY: install test lint format demo bench-env bench-train smoke reproduce report lock clean benchmarl
 
 install: $(STAMP)
 
@@ -63,3 +65,40 @@ lock:
 
 clean:
 	rm -rf $(VENV) .pytest_cache .ruff_cache .hypothesis
+
+# BenchMARL extra (README "BenchMARL"): its own venv, since BenchMARL 1.5.2 needs
+# torchrl < 0.12. Trains BM_ALGOS with BenchMARL at BM_FRAMES (a smoke budget, about a
+# minute per algorithm on 2 cores), runs our random policy and reference policies on the
+# same scenario, and reports them together. The BenchMARL venv never touches .venv.
+BM_VENV      := .venv-benchmarl
+BM_PY        := $(BM_VENV)/bin/python
+BM_LOCK      := benchmarl_task/requirements.lock
+BM_STAMP     := $(BM_VENV)/.installed
+BM_ALGOS     ?= mappo qmix
+BM_BASELINES ?= random,keep_yaw,prior_seek,lawnmower
+BM_SCENARIO  ?= search
+BM_UAVS      ?= 3
+BM_SEED      ?= 0
+BM_FRAMES    ?= 10000
+BM_EVAL      ?= 2000
+BM_OUT       ?= $(OUT)/benchmarl
+
+$(BM_STAMP): $(BM_LOCK)
+	@command -v $(PYTHON) >/dev/null || { echo "need $(PYTHON) (set PYTHON=...)"; exit 1; }
+	test -x $(BM_PY) || $(PYTHON) -m venv $(BM_VENV)
+	$(BM_PY) -m pip install --quiet --upgrade pip
+	$(BM_PY) -m pip install --quiet -r $(BM_LOCK)
+	touch $(BM_STAMP)
+
+benchmarl: $(BM_STAMP) $(STAMP)
+	for algo in $(BM_ALGOS); do \
+	    $(BM_PY) -m benchmarl_task.run --algorithm $$algo --scenario $(BM_SCENARIO) \
+	        --n-uavs $(BM_UAVS) --seed $(BM_SEED) --frames $(BM_FRAMES) --eval-every $(BM_EVAL) \
+	        --out $(BM_OUT) || exit 1; \
+	done
+	$(PY) -m benchmarks.train -m algo=$(BM_BASELINES) env=$(BM_SCENARIO) env.n_uavs=$(BM_UAVS) \
+	    seed=$(BM_SEED) budget=smoke threads=1 progress=false hydra.sweep.dir=$(BM_OUT) \
+	    'hydra.sweep.subdir=$${env.name}/$${algo.name}/n$${env.n_uavs}/seed$${seed}'
+	$(PY) -m benchmarks.report $(BM_OUT) --scenarios $(BM_SCENARIO) --n-uavs $(BM_UAVS) \
+	    --seeds $(BM_SEED) --algos $(subst $(comma),$(space),$(BM_BASELINES)) \
+	    $(addprefix benchmarl_,$(BM_ALGOS))
