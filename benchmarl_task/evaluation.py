@@ -15,6 +15,8 @@ import torch
 from tensordict.nn import TensorDictModuleBase
 from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
+from envs.uav_search import EPISODE_METRICS  # the env's own metric list (torchrl-version free)
+
 EVAL_SEED_OFFSET = 1_000_003  # algos.trainer.EVAL_SEED_OFFSET
 EVAL_EPISODES = 20  # every budget of conf/budget evaluates on 20 episodes
 
@@ -36,11 +38,4 @@ def evaluate(actor: TensorDictModuleBase, env: EnvBase, seed: int, t_limit: int)
     first_end = done.to(torch.int8).argmax(dim=-1)
     rows = torch.arange(done.shape[0], device=done.device)
     stats = rollout.get(("next", "stats"))[rows, first_end]
-    found = stats.get("targets_found").squeeze(-1).float()
-    terminated = rollout.get(("next", "terminated")).squeeze(-1)[rows, first_end]
-    return {
-        "targets_found": found.mean().item(),
-        "episode_reward": stats.get("episode_reward").float().mean().item(),
-        "success_rate": terminated.float().mean().item(),
-        "episode_length": stats.get("episode_length").float().mean().item(),
-    }
+    return {key: stats.get(key).float().mean().item() for key in EPISODE_METRICS}

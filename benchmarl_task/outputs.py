@@ -30,19 +30,11 @@ from typing import Any
 import yaml
 
 from conf.run_identity import config_differences
+from envs.uav_search import EPISODE_METRICS
 
-EVAL_COLUMNS = (
-    "frames",
-    "episodes",
-    "updates",
-    "wall_time_s",
-    "targets_found",
-    "episode_reward",
-    "success_rate",
-    "episode_length",
-)
+METRICS = EPISODE_METRICS
+EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
 TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
-METRICS = ("targets_found", "episode_reward", "success_rate", "episode_length")
 VERSION_PACKAGES = (
     ("torch", "torch"),
     ("torchrl", "torchrl"),
