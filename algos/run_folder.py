@@ -8,6 +8,7 @@ Layout (read by `benchmarks.report`):
     summary.json   status "finished", final and best metrics, frames, wall time, versions,
                    the cell's config fingerprint
     checkpoint.pt  everything needed to resume bit-exactly at a batch boundary
+    best_policy.pt learners: the weights at the best evaluation (the summary's "best" row)
 
 A folder belongs to the config recorded in its config.yaml: asking it for another config
 (`claim`) fails naming every differing key, unless `overwrite` moves the old folder aside.
@@ -103,6 +104,7 @@ class RunFolder:
         self.train_csv = self.path / "train.csv"
         self.summary = self.path / "summary.json"
         self.checkpoint = self.path / "checkpoint.pt"
+        self.best_policy = self.path / "best_policy.pt"
 
     def claim(self, config: dict[str, Any], overwrite: bool = False) -> Path | None:
         """Make this folder the home of a run of `config` (a plain nested dict).
@@ -161,6 +163,12 @@ class RunFolder:
         buffer = io.BytesIO()
         torch.save(state, buffer)
         atomic_write_bytes(self.checkpoint, buffer.getvalue())
+
+    def save_best_policy(self, state: dict[str, Any]) -> None:
+        """The loss module's weights at the best evaluation so far (learners only)."""
+        buffer = io.BytesIO()
+        torch.save(state, buffer)
+        atomic_write_bytes(self.best_policy, buffer.getvalue())
 
     def load_checkpoint(self) -> dict[str, Any] | None:
         if not self.checkpoint.is_file():

@@ -248,6 +248,12 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
         state["eval_rows"].append({**row, **metrics})
         state["next_eval"] = state["frames"] + budget.eval_every
         logger.log(metrics, step=state["frames"], prefix="eval")
+        # The best policy so far (the summary's "best" row, first of equals), for the
+        # absolute metric of Gorsane et al.: re-evaluated later on 10x the episodes.
+        best_key = [metrics["targets_found"], metrics["episode_reward"]]
+        if algo.learns and (state.get("best_key") is None or best_key > state["best_key"]):
+            state["best_key"] = best_key
+            run.save_best_policy({"frames": state["frames"], "loss": loss_module.state_dict()})
 
     remaining = n_batches - state["batches"]
     collector = make_collector(env, policy, frames_per_batch, remaining, device)

@@ -2,15 +2,15 @@
 
 Gorsane et al. (2022) recommend, besides the evaluation curve, an "absolute metric":
 the best policy found during training, re-evaluated on 10 times the evaluation episodes.
-The trainer keeps no best checkpoint (its `checkpoint.pt` is overwritten as training
-goes on and, once the run is finished, holds the *final* policy), so the absolute metric
-here is the **final policy re-evaluated on 10x the evaluation episodes**, on an env
-seeded apart from both the training stream and the evaluation stream (so its episodes
-are not the ones a curve point was measured on). It estimates the final performance
-with a tenth of the sampling noise; it is not Gorsane's best-policy number.
+A learner's run folder keeps that policy in `best_policy.pt` (the weights at its best
+evaluation, the summary's "best" row); non-learners have one policy, and run folders
+written before `best_policy.pt` existed fall back to `checkpoint.pt` (the final policy).
+The re-evaluation uses an env seeded apart from both the training stream and the
+evaluation stream, so its episodes are not the ones the best evaluation was picked on:
+the optimistic pick is re-measured on fresh episodes with a tenth of the noise.
 
 Re-evaluation loads torch, builds the env and the policy from the run's `config.yaml`
-and `checkpoint.pt` and runs `EPISODES_FACTOR * budget.eval_episodes` greedy episodes
+and `best_policy.pt` (else `checkpoint.pt`) and runs `EPISODES_FACTOR * budget.eval_episodes` greedy episodes
 (`algos.evaluation.evaluate`). Results are cached in `<out>/absolute_metric.json`, keyed
 by run folder and the checkpoint's SHA-256, so re-running a report costs nothing.
 """
@@ -56,9 +56,9 @@ def load_config(run_dir: Path) -> Any:
 def measure(
     run_dir: Path, episodes_factor: int = EPISODES_FACTOR, seed_offset: int = SEED_OFFSET
 ) -> dict[str, float]:
-    """The final policy of a finished run on `episodes_factor` x its evaluation episodes.
+    """The best policy of a finished run on `episodes_factor` x its evaluation episodes.
 
-    With factor 1 and the trainer's `EVAL_SEED_OFFSET` it repeats the run's final
+    With factor 1 and the trainer's `EVAL_SEED_OFFSET` it repeats the run's best
     evaluation exactly (tested): the policy is the one that was evaluated."""
     import torch
 
@@ -67,7 +67,7 @@ def measure(
     from algos.registry import get_algorithm
 
     cfg = load_config(run_dir)
-    checkpoint = torch.load(run_dir / "checkpoint.pt", map_location="cpu", weights_only=False)
+    checkpoint = torch.load(policy_file(run_dir), map_location="cpu", weights_only=False)
     device = torch.device("cpu")
     torch.manual_seed(cfg.seed)  # network initialisation: overwritten by the checkpoint
     seed = cfg.seed + seed_offset
@@ -80,6 +80,12 @@ def measure(
         loss_module.load_state_dict(checkpoint["loss"])
     metrics = evaluate(actor, trainer.with_transforms(env, algo), seed, cfg.env.t_limit)
     return {m: float(metrics[m]) for m in METRICS}
+
+
+def policy_file(run_dir: Path) -> Path:
+    """best_policy.pt where the trainer wrote one, else checkpoint.pt."""
+    best = run_dir / "best_policy.pt"
+    return best if best.is_file() else run_dir / "checkpoint.pt"
 
 
 def _sha256(path: Path) -> str:
@@ -101,7 +107,7 @@ def measure_all(runs: Sequence[FinishedRun], out_dir: Path) -> dict[RunKey, dict
             cache = {}  # a damaged cache is only a cache: measure again
     measured: dict[RunKey, dict[str, float]] = {}
     for run in runs:
-        checkpoint = run.path / "checkpoint.pt"
+        checkpoint = policy_file(run.path)
         if not checkpoint.is_file():
             raise CorruptRunError(
                 run.path, "summary.json says finished but checkpoint.pt is missing"

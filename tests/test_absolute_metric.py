@@ -27,14 +27,29 @@ def sweep(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 @pytest.mark.parametrize("algo", ["dqn", "prior_seek"])
-def test_the_checkpoint_reproduces_the_final_evaluation(sweep: Path, algo: str) -> None:
-    """With the trainer's evaluation seed and episode count, re-evaluating checkpoint.pt
-    gives the final evaluation exactly: it is the final policy that gets measured.
-    (Not for `random`, whose actions come from torch's RNG: a fresh sample each time.)"""
+def test_the_saved_policy_reproduces_the_best_evaluation(sweep: Path, algo: str) -> None:
+    """With the trainer's evaluation seed and episode count, re-evaluating the saved policy
+    gives the best evaluation exactly (best_policy.pt for a learner; a reference policy's
+    one policy is its best). (Not for `random`: its actions are a fresh sample each time.)"""
     run_dir = sweep / "paper" / algo / "n3" / "seed0"
+    assert (run_dir / "best_policy.pt").is_file() == (algo == "dqn")
     again = absolute_metric.measure(run_dir, 1, trainer.EVAL_SEED_OFFSET)
-    final = json.loads((run_dir / "summary.json").read_text())["final"]
-    assert again == pytest.approx(final, abs=0)
+    best = json.loads((run_dir / "summary.json").read_text())["best"]
+    assert again == pytest.approx(best, abs=0)
+
+
+def test_best_policy_is_the_first_best_evaluation(tmp_path: Path) -> None:
+    """best_policy.pt holds the frame of the first evaluation with the best (targets, reward)."""
+    import torch
+
+    run_dir = tmp_path / "run"
+    cfg = compose_config("algo=dqn", "budget=smoke", "budget.total_frames=3200", "threads=1")
+    trainer.train(cfg, run_dir)
+    rows = pd.read_csv(run_dir / "eval.csv")
+    keys = list(zip(rows["targets_found"], rows["episode_reward"], strict=True))
+    first_best = rows["frames"][keys.index(max(keys))]
+    saved = torch.load(run_dir / "best_policy.pt", weights_only=False)
+    assert saved["frames"] == first_best
 
 
 def test_report_absolute_is_cached_and_exported(
