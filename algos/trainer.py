@@ -325,12 +325,18 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     return summary
 
 
-def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
-    """One gradient step on a batch of 32 episodes' worth of data."""
+def sample_batch(algo: Algorithm, buffer, cfg) -> TensorDictBase:
+    """One batch of 32 episodes' worth of data, as the loss reads it (timed on its own
+    by benchmarks.train_throughput)."""
     batch = buffer.sample()
     if algo.recurrent and batch.ndim == 1:  # full slices come back flat: [32 * T]
         batch = batch.reshape(cfg.algo.batch_episodes, -1)
-    batch = algo.prepare_batch(batch)
+    return algo.prepare_batch(batch)
+
+
+def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
+    """One gradient step on a batch of 32 episodes' worth of data."""
+    batch = sample_batch(algo, buffer, cfg)
     loss = loss_module(batch)["loss"]
     optimizer.zero_grad(set_to_none=True)
     loss.backward()

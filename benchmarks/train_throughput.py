@@ -1,7 +1,8 @@
-"""Training throughput: collection frames/s and gradient updates/s of every algorithm.
+"""Training throughput: collection frames/s and gradient updates/s of every algorithm,
+each learner's update beside a minimal plain-PyTorch update of the same shapes.
 
-    python -m benchmarks.train_throughput [--algos dqn,podqn] [--n-uavs 3,5] [--threads 1]
-        [--updates 20] [--batches 3] [--quick] [--out bench_out/train_throughput.csv]
+    python -m benchmarks.train_throughput [--algos dqn,podqn] [--n-uavs 3,5] [--threads 1 2]
+        [--updates 20] [--batches 3] [--profile] [--quick] [--out bench_out/train_throughput.csv]
 
 For each (algorithm, n_uavs) cell, with the default budget and the paper env, the
 pieces are built by the trainer's own helpers (`algos.trainer`: make_env,
@@ -14,20 +15,32 @@ replay_episodes), so what is timed is what `train()` runs:
   replay keys. Every batch goes into the replay buffer;
 - updates: on that filled buffer, 3 warm-up then `--updates` timed calls of
   `trainer.update` (sample, loss, backward, clip, Adam step), each followed by the
-  target updater's step, as in the training loop.
+  target updater's step, as in the training loop;
+- the reference (`benchmarks.update_reference`): the same update in plain PyTorch on
+  copies of the learner's own modules and weights, sampling from the buffer's data
+  pre-built as tensors. Both include sampling, so `real/ref` compares whole updates;
+  the sampling alone is timed too (`trainer.sample_batch` vs the reference's index),
+  and `compute real/ref` compares the updates without it. Real and reference calls
+  alternate, so a change of machine load hits both alike;
+- `--profile`: a cProfile top-15 (by own time) of the real update of every cell whose
+  `real/ref` is above 1.3.
 
 Rates are medians over the timed batches / updates, which a busy machine (other jobs
 on the 2 cores) disturbs less than a mean. `s_per_1k_episodes` is the wall time 1,000
 episodes of the default budget would take at these rates: 1,000 * t_limit frames of
 collection plus 1,000 * algo.updates_per_episode updates (random: collection only).
-The default `--threads 1` is the setting of each job in a 2-job sweep (`make reproduce`).
+The default `--threads 1` is the setting of each job in a 2-job sweep (`make reproduce`);
+`--threads 1 2` measures every cell at each count.
 """
 
 from __future__ import annotations
 
 import argparse
+import cProfile
+import io
 import logging
 import math
+import pstats
 import statistics
 import time
 import warnings
@@ -43,6 +56,7 @@ from algos import trainer
 from algos.registry import ALGORITHMS, get_algorithm
 from algos.run_folder import write_csv
 from benchmarks import text_table
+from benchmarks.update_reference import ReferenceUpdate, TensorReplay
 from conf.schema import register_configs
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -50,6 +64,8 @@ WARMUP_UPDATES = 3
 WARMUP_BATCHES = 1
 FULL = {"algos": tuple(ALGORITHMS), "n_uavs": (3, 5), "updates": 20, "batches": 3}
 QUICK = {"algos": ("dqn", "podqn"), "n_uavs": (3,), "updates": 2, "batches": 1}
+PROFILE_ABOVE = 1.3  # real/ref above which --profile prints where the real update's time goes
+PROFILE_TOP = 15
 EPISODES = 1_000  # the horizon of s_per_1k_episodes
 CSV_COLUMNS = (
     "algo",
@@ -61,6 +77,11 @@ CSV_COLUMNS = (
     "updates_timed",
     "frames_per_s",
     "updates_per_s",
+    "ref_updates_per_s",
+    "real_over_ref",
+    "sample_ms",
+    "ref_sample_ms",
+    "compute_real_over_ref",
     "updates_per_episode",
     "collect_s_per_1k_episodes",
     "update_s_per_1k_episodes",
@@ -76,8 +97,75 @@ def compose_config(*overrides: str):
     return OmegaConf.to_object(cfg)
 
 
+UPDATE_COLUMNS = CSV_COLUMNS[
+    CSV_COLUMNS.index("updates_per_s") : CSV_COLUMNS.index("updates_per_episode")
+]
+
+
+def measure_updates(
+    algo, cfg, buffer, loss_module, target_updater, optimizer, n_updates: int, profile: bool
+) -> dict[str, float]:
+    """Median times of the real update, the reference update and each one's sampling."""
+    reference = ReferenceUpdate(algo, loss_module, cfg)
+    replay = TensorReplay(buffer, algo, cfg.algo.batch_episodes, cfg.env.t_limit, cfg.seed)
+
+    def real() -> None:
+        trainer.update(algo, buffer, loss_module, optimizer, cfg)
+        target_updater.step()
+
+    calls = {  # in this order, round after round
+        "real": real,
+        "reference": lambda: reference.step(replay.sample()),
+        "sample": lambda: trainer.sample_batch(algo, buffer, cfg),
+        "ref_sample": replay.sample,
+    }
+    times = {name: [] for name in calls}
+    for index in range(WARMUP_UPDATES + n_updates):
+        for name, call in calls.items():
+            start = time.perf_counter()
+            call()
+            elapsed = time.perf_counter() - start
+            if index >= WARMUP_UPDATES:
+                times[name].append(elapsed)
+    t = {name: statistics.median(values) for name, values in times.items()}
+    over = t["real"] / t["reference"]
+    if profile and over > PROFILE_ABOVE:
+        print_profile(real, n_updates, f"{cfg.algo.name} n={cfg.env.n_uavs}: real/ref {over:.2f}")
+    return {
+        "updates_per_s": round(1.0 / t["real"], 2),
+        "ref_updates_per_s": round(1.0 / t["reference"], 2),
+        "real_over_ref": round(over, 2),
+        "sample_ms": round(1e3 * t["sample"], 3),
+        "ref_sample_ms": round(1e3 * t["ref_sample"], 3),
+        "compute_real_over_ref": round(
+            (t["real"] - t["sample"]) / max(t["reference"] - t["ref_sample"], 1e-9), 2
+        ),
+    }
+
+
+def print_profile(call, repeats: int, title: str) -> None:
+    """cProfile's top functions by own time over `repeats` calls (C ops show as built-ins)."""
+    profiler = cProfile.Profile()
+    profiler.enable()
+    for _ in range(repeats):
+        call()
+    profiler.disable()
+    text = io.StringIO()
+    pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(PROFILE_TOP)
+    lines = text.getvalue().splitlines()
+    start = next(i for i, line in enumerate(lines) if "ncalls" in line)
+    print(f"-- profile of the real update, {title}, {repeats} calls --")
+    print("\n".join(line for line in lines[start - 2 :] if line.strip()), flush=True)
+
+
 def measure_cell(
-    algo_name: str, n_uavs: int, threads: int, n_updates: int, n_batches: int, seed: int = 0
+    algo_name: str,
+    n_uavs: int,
+    threads: int,
+    n_updates: int,
+    n_batches: int,
+    seed: int = 0,
+    profile: bool = False,
 ) -> dict[str, Any]:
     cfg = compose_config(
         f"algo={algo_name}", f"env.n_uavs={n_uavs}", f"threads={threads}", f"seed={seed}"
@@ -114,18 +202,13 @@ def measure_cell(
     collector.shutdown()
     frames_per_s = frames_per_batch / statistics.median(batch_times)
 
-    # -- gradient updates on the filled buffer -------------------------------------------
-    updates_per_s = math.nan
+    # -- gradient updates on the filled buffer, real and reference -----------------------
+    rates = dict.fromkeys(UPDATE_COLUMNS, math.nan)
     if algo.learns:
-        update_times = []
-        for index in range(WARMUP_UPDATES + n_updates):
-            start = time.perf_counter()
-            trainer.update(algo, buffer, loss_module, optimizer, cfg)
-            target_updater.step()
-            elapsed = time.perf_counter() - start
-            if index >= WARMUP_UPDATES:
-                update_times.append(elapsed)
-        updates_per_s = 1.0 / statistics.median(update_times)
+        rates = measure_updates(
+            algo, cfg, buffer, loss_module, target_updater, optimizer, n_updates, profile
+        )
+    updates_per_s = rates["updates_per_s"]
 
     ratio = cfg.algo.updates_per_episode if algo.learns else 0.0
     collect_s = EPISODES * t_limit / frames_per_s
@@ -139,7 +222,7 @@ def measure_cell(
         "batches_timed": n_batches,
         "updates_timed": n_updates if algo.learns else 0,
         "frames_per_s": round(frames_per_s, 1),
-        "updates_per_s": round(updates_per_s, 2),
+        **rates,
         "updates_per_episode": ratio,
         "collect_s_per_1k_episodes": round(collect_s, 2),
         "update_s_per_1k_episodes": round(update_s, 2),
@@ -150,10 +233,14 @@ def measure_cell(
 TABLE = (  # (column, title, format)
     ("algo", "algo", "{:<11}"),
     ("n_uavs", "n_uavs", "{:>6d}"),
+    ("threads", "threads", "{:>7d}"),
     ("frames_per_s", "frames/s", "{:>9,.0f}"),
-    ("updates_per_s", "updates/s", "{:>9.1f}"),
-    ("collect_s_per_1k_episodes", "collect s/1k ep", "{:>15.1f}"),
-    ("update_s_per_1k_episodes", "update s/1k ep", "{:>14.1f}"),
+    ("updates_per_s", "upd/s real", "{:>10.1f}"),
+    ("ref_updates_per_s", "upd/s ref", "{:>9.1f}"),
+    ("real_over_ref", "real/ref", "{:>8.2f}"),
+    ("sample_ms", "sample ms", "{:>9.2f}"),
+    ("ref_sample_ms", "ref sample ms", "{:>13.2f}"),
+    ("compute_real_over_ref", "compute real/ref", "{:>16.2f}"),
     ("s_per_1k_episodes", "s/1k episodes", "{:>13.1f}"),
 )
 
@@ -166,9 +253,16 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--algos", help=f"comma-separated (default: all {len(ALGORITHMS)})")
     parser.add_argument("--n-uavs", help="comma-separated (default: 3,5)")
-    parser.add_argument("--threads", type=int, default=1, help="torch intra-op threads (1)")
+    parser.add_argument(
+        "--threads", type=int, nargs="+", default=[1], help="torch intra-op thread counts (1)"
+    )
     parser.add_argument("--updates", type=int, help="timed updates per cell (20)")
     parser.add_argument("--batches", type=int, help="timed collection batches per cell (3)")
+    parser.add_argument(
+        "--profile",
+        action="store_true",
+        help=f"cProfile the real update where real/ref > {PROFILE_ABOVE}",
+    )
     parser.add_argument(
         "--quick", action="store_true", help="smoke test: dqn,podqn, n_uavs=3, 1 batch, 2 updates"
     )
@@ -185,29 +279,32 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     n_batches = args.batches if args.batches is not None else defaults["batches"]
     for name in algos:
         get_algorithm(name)  # fail on a typo before anything runs
-    if min(args.threads, n_updates, n_batches) < 1:
+    if min(*args.threads, n_updates, n_batches) < 1:
         parser.error("--threads, --updates and --batches must be >= 1")
-    torch.set_num_threads(args.threads)
     logging.getLogger("torchrl").setLevel(logging.WARNING)
 
     load, cores = text_table.cpu_load()
     print(
-        f"training throughput on {args.threads} torch thread(s) (cpu), default budget; "
+        f"training throughput on {'/'.join(map(str, args.threads))} torch thread(s) (cpu), "
+        "default budget; "
         f"median of {n_batches} batch(es) after {WARMUP_BATCHES} warm-up, and of {n_updates} "
         f"update(s) after {WARMUP_UPDATES} warm-up; 1-min load {load:.1f} on {cores} cores"
     )
     print(text_table.header(TABLE), flush=True)
     started = time.perf_counter()
     rows = []
-    for name in algos:
-        for n_uavs in n_uavs_grid:
-            with warnings.catch_warnings():
-                warnings.simplefilter(
-                    "ignore", UserWarning
-                )  # e.g. the parameter-less random policy
-                row = measure_cell(name, n_uavs, args.threads, n_updates, n_batches, args.seed)
-            rows.append(row)
-            print(text_table.row(TABLE, row), flush=True)
+    for threads in args.threads:
+        torch.set_num_threads(threads)
+        for name in algos:
+            for n_uavs in n_uavs_grid:
+                with warnings.catch_warnings():
+                    # e.g. the parameter-less random policy
+                    warnings.simplefilter("ignore", UserWarning)
+                    row = measure_cell(
+                        name, n_uavs, threads, n_updates, n_batches, args.seed, args.profile
+                    )
+                rows.append(row)
+                print(text_table.row(TABLE, row), flush=True)
     write_csv(args.out, CSV_COLUMNS, rows)
     print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
     return rows

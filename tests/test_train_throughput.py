@@ -1,26 +1,41 @@
-"""The training-throughput benchmark's quick mode runs and writes a well-formed CSV."""
+"""The training-throughput benchmark's quick mode runs and writes a well-formed CSV, and its
+plain-PyTorch reference update computes the learners' own losses."""
 
 from __future__ import annotations
 
 import csv
 import math
 
+import pytest
+import torch
+
+from algos import trainer
+from algos.registry import get_algorithm
 from benchmarks import train_throughput
+from benchmarks.update_reference import ReferenceUpdate, TensorReplay, batch_tensors
+from tests.conftest import compose_config
+
+RATES = ("frames_per_s", "updates_per_s", "ref_updates_per_s", "s_per_1k_episodes")
+RATIOS = ("real_over_ref", "sample_ms", "ref_sample_ms", "compute_real_over_ref")
 
 
-def test_quick_mode_writes_positive_rates(tmp_path):
+def test_quick_mode_writes_positive_rates_beside_the_reference(tmp_path):
     out = tmp_path / "bench" / "train_throughput.csv"
-    returned = train_throughput.main(["--quick", "--out", str(out)])
+    returned = train_throughput.main(["--quick", "--threads", "1", "2", "--out", str(out)])
     with out.open() as handle:
         rows = list(csv.DictReader(handle))
     assert tuple(rows[0]) == train_throughput.CSV_COLUMNS
-    assert [(row["algo"], row["n_uavs"]) for row in rows] == [("dqn", "3"), ("podqn", "3")]
+    assert [(row["algo"], row["n_uavs"], row["threads"]) for row in rows] == [
+        ("dqn", "3", "1"), ("podqn", "3", "1"), ("dqn", "3", "2"), ("podqn", "3", "2"),
+    ]  # fmt: skip
     assert len(returned) == len(rows)
     for row in rows:
         assert int(row["updates_timed"]) == 2 and int(row["batches_timed"]) == 1
-        for key in ("frames_per_s", "updates_per_s", "s_per_1k_episodes"):
+        for key in RATES + RATIOS:
             value = float(row[key])
             assert math.isfinite(value) and value > 0, (row["algo"], key, value)
+        real, ref = float(row["updates_per_s"]), float(row["ref_updates_per_s"])
+        assert math.isclose(float(row["real_over_ref"]), ref / real, rel_tol=0.02, abs_tol=0.01)
         collect, update = (
             float(row["collect_s_per_1k_episodes"]),
             float(row["update_s_per_1k_episodes"]),
@@ -32,5 +47,48 @@ def test_random_has_no_update_rate_and_only_collection_time(tmp_path):
     out = tmp_path / "random.csv"
     (row,) = train_throughput.main(["--quick", "--algos", "random", "--out", str(out)])
     assert row["frames_per_s"] > 0 and math.isnan(row["updates_per_s"])
+    assert all(math.isnan(row[key]) for key in ("ref_updates_per_s", *RATIOS))
     assert row["update_s_per_1k_episodes"] == 0 and row["s_per_1k_episodes"] > 0
     assert "nan" in out.read_text()
+
+
+def test_profile_prints_a_top_table(capsys, tmp_path, monkeypatch):
+    monkeypatch.setattr(train_throughput, "PROFILE_ABOVE", 0.0)  # profile every cell
+    train_throughput.main(
+        ["--quick", "--algos", "dqn", "--profile", "--out", str(tmp_path / "p.csv")]
+    )
+    out = capsys.readouterr().out
+    assert "profile of the real update, dqn n=3" in out and "tottime" in out
+
+
+@pytest.mark.parametrize("algo", ["dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn"])
+def test_reference_loss_equals_the_learners_loss_on_the_same_batch(algo):
+    """Same modules, weights and batch: the plain update computes the real loss, and its
+    sampler gives batches of the real shapes."""
+    cfg = compose_config(f"algo={algo}", "budget=smoke", "algo.reward_scale=0.5")
+    env = trainer.make_env(cfg, cfg.budget.num_envs, 0, torch.device("cpu"))
+    spec = get_algorithm(algo)(cfg.algo, env)
+    actor, exploration, policy = trainer.make_policy(spec, "cpu")
+    exploration.eps.fill_(1.0)
+    buffer = trainer.make_replay_buffer(cfg, spec, "cpu")
+    loss_module, target_updater, optimizer = trainer.make_learner(cfg, spec, actor, "cpu")
+    frames = cfg.budget.num_envs * cfg.env.t_limit
+    collector = trainer.make_collector(trainer.with_transforms(env, spec), policy, frames, 4, "cpu")
+    for batch in collector:
+        buffer.extend(trainer.replay_episodes(batch, spec))
+    collector.shutdown()
+    for _ in range(3):  # the target net now differs from the online one
+        trainer.update(spec, buffer, loss_module, optimizer, cfg)
+        target_updater.step()
+    reference = ReferenceUpdate(spec, loss_module, cfg)
+    batch = trainer.sample_batch(spec, buffer, cfg)
+    real = loss_module(batch)["loss"].detach()
+    torch.testing.assert_close(reference.loss(batch_tensors(batch, spec)).detach(), real)
+
+    replay = TensorReplay(buffer, spec, cfg.algo.batch_episodes, cfg.env.t_limit)
+    sampled = replay.sample()
+    for key, value in batch_tensors(batch, spec).items():
+        assert sampled[key].shape == value.shape and sampled[key].dtype == value.dtype, key
+    before = [p.detach().clone() for p in reference.params]
+    assert math.isfinite(reference.step(sampled).item())
+    assert any(not torch.equal(a, b) for a, b in zip(before, reference.params, strict=True))
