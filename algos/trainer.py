@@ -31,6 +31,7 @@ from tqdm.auto import tqdm
 
 from algos.base import Algorithm, LearnerConfig
 from algos.evaluation import evaluate
+from algos.preemption import PreemptionGuard
 from algos.registry import get_algorithm
 from algos.run_folder import (
     EVAL_COLUMNS,
@@ -164,7 +165,14 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     """Run (or resume, or skip) one benchmark cell; return its summary.
 
     `cfg` is the typed config object (`OmegaConf.to_object` of the Hydra config).
+    SIGUSR2 / SIGTERM make it checkpoint at the next batch boundary and raise
+    `algos.preemption.Preempted`; the previous signal handlers are back afterwards.
     """
+    with PreemptionGuard() as guard:
+        return _train(cfg, run_path, guard)
+
+
+def _train(cfg: TrainConfig, run_path, guard: PreemptionGuard) -> dict[str, Any]:
     cfg.validate()
     device = resolve_device(cfg.device)
     run = RunFolder(run_path)
@@ -311,9 +319,13 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
             bar.set_postfix(
                 eps=f"{epsilon:.2f}", found=f"{state['eval_rows'][-1]['targets_found']:.1f}"
             )
-        if state["frames"] >= next_checkpoint or state["batches"] == n_batches:
+        if state["frames"] >= next_checkpoint or state["batches"] == n_batches or guard.requested:
             save_checkpoint()
             next_checkpoint = state["frames"] + checkpoint_every
+        if guard.requested:  # even after the last batch: the rerun writes the summary
+            bar.close()
+            collector.shutdown()
+            guard.stop(f"checkpoint at frame {state['frames']} in {run.path}; rerun to resume")
         bar.update(frames_per_batch)
     bar.close()
     collector.shutdown()

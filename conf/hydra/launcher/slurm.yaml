@@ -13,3 +13,10 @@ nodes: 1
 tasks_per_node: 1
 array_parallelism: 64  # how many cells may run at once
 submitit_folder: ${hydra.sweep.dir}/.submitit/%j
+# Preemption (README "Launchers"): Slurm sends SIGUSR2 this many seconds before the time
+# limit; the run checkpoints at its next batch boundary and submitit requeues the job,
+# which resumes from checkpoint.pt. Leave room for one batch plus a checkpoint write.
+signal_delay_s: 120
+# How often a job may be requeued after hitting its time limit (0: never; preemptions
+# by the scheduler are requeued regardless). Each requeue resumes bit-exactly.
+max_num_timeout: 3

@@ -1,0 +1,89 @@
+"""Preemption: a run told to stop (SIGUSR2 or SIGTERM) checkpoints at the next batch
+boundary and stops with `Preempted`, so a requeued job resumes bit-exactly.
+
+On Slurm, submitit asks for a signal `signal_delay_s` before the time limit (SIGUSR2
+unless $SUBMITIT_PREEMPT_SIGNAL names another) and installs a handler for it that
+resubmits the job (hydra-submitit-launcher's `checkpoint()`), requeues it and exits at
+once, mid-batch. `PreemptionGuard` replaces that handler, and SIGTERM's, for the
+duration of `train()`: the signal only sets a flag; the trainer checks it after each
+batch, saves its checkpoint (evaluation and training rows included) and calls
+`stop()`, which restores the previous handlers and hands them the signal (submitit
+then requeues and exits), then raises `Preempted` if the previous handler returned or
+there was none. A signal that arrives after the last check, once the run has finished,
+is re-raised on exit with the previous handlers in place, so it is never lost.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import threading
+from types import FrameType
+from typing import Any
+
+
+class Preempted(RuntimeError):
+    """The run was asked to stop (preemption or time limit); its checkpoint is saved and
+    running the same command again resumes it. Not a failure of the run."""
+
+
+def preemption_signals() -> tuple[signal.Signals, ...]:
+    """SIGTERM and submitit's preemption signal ($SUBMITIT_PREEMPT_SIGNAL, default USR2)."""
+    name = os.environ.get("SUBMITIT_PREEMPT_SIGNAL", "USR2")
+    usr = getattr(signal, f"SIG{name}", None)
+    if not isinstance(usr, signal.Signals):
+        raise ValueError(f"SUBMITIT_PREEMPT_SIGNAL={name!r} names no signal (e.g. USR2)")
+    return tuple(dict.fromkeys((signal.SIGTERM, usr)))
+
+
+class PreemptionGuard:
+    """`with PreemptionGuard() as guard:` installs the flag-setting handlers; on exit the
+    previous handlers come back, whatever happened inside.
+
+    Handlers can only be installed from the main thread; elsewhere (e.g. a threaded
+    launcher) the guard does nothing and `requested` stays False. A signal the process
+    ignores (SIG_IGN) stays ignored.
+    """
+
+    def __init__(self, signals: tuple[signal.Signals, ...] | None = None):
+        self.signals = preemption_signals() if signals is None else signals
+        self.previous: dict[signal.Signals, Any] = {}
+        self.received: signal.Signals | None = None
+
+    @property
+    def requested(self) -> bool:
+        return self.received is not None
+
+    def _handle(self, signum: int, frame: FrameType | None) -> None:
+        # Only a flag: the trainer acts at a batch boundary, where its state is consistent.
+        if self.received is None:
+            self.received = signal.Signals(signum)
+
+    def __enter__(self) -> PreemptionGuard:
+        if threading.current_thread() is threading.main_thread():
+            for sig in self.signals:
+                if signal.getsignal(sig) is not signal.SIG_IGN:
+                    self.previous[sig] = signal.signal(sig, self._handle)
+        return self
+
+    def restore(self) -> None:
+        for sig, handler in self.previous.items():
+            # None: installed outside Python; the default is the closest we can restore.
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+        self.previous = {}
+
+    def __exit__(self, exc_type, exc, traceback) -> None:
+        installed = bool(self.previous)
+        self.restore()
+        if installed and exc_type is None and self.received is not None:
+            signal.raise_signal(self.received)  # arrived after the last batch boundary
+
+    def stop(self, message: str) -> None:
+        """Restore the previous handlers, pass them the signal, raise `Preempted`."""
+        received, previous = self.received, self.previous.get(self.received)
+        self.received = None  # handled here: __exit__ must not raise it again
+        self.restore()
+        name = received.name if received is not None else "a stop request"
+        if callable(previous):
+            previous(int(received), None)  # submitit: requeue the job, then sys.exit
+        raise Preempted(f"{name} received: {message}")

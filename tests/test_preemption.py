@@ -1,0 +1,162 @@
+"""Preemption: SIGUSR2 / SIGTERM checkpoint at the next batch boundary, stop, resume exactly."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import pytest
+import torch
+
+import algos.trainer as trainer
+from algos.preemption import Preempted, PreemptionGuard
+from tests.conftest import compose_config
+from tests.test_train import metrics_only, read_csv
+
+ROOT = Path(__file__).resolve().parents[1]
+# An unhandled SIGUSR2 would kill the test process: only run where handlers can be set.
+pytestmark = pytest.mark.skipif(
+    threading.current_thread() is not threading.main_thread(),
+    reason="signal handlers can only be installed from the main thread",
+)
+
+
+class Recorder:
+    """A stand-in for a launcher's own handler (submitit's requeue)."""
+
+    def __init__(self):
+        self.calls: list[int] = []
+
+    def __call__(self, signum, frame):
+        self.calls.append(signum)
+
+
+@pytest.fixture
+def recorders():
+    """Previous handlers for SIGUSR2 and SIGTERM, put back after the test."""
+    saved = {sig: signal.getsignal(sig) for sig in (signal.SIGUSR2, signal.SIGTERM)}
+    installed = {sig: Recorder() for sig in saved}
+    for sig, handler in installed.items():
+        signal.signal(sig, handler)
+    yield installed
+    for sig, handler in saved.items():
+        signal.signal(sig, handler)
+
+
+def test_guard_flags_the_signal_then_hands_it_to_the_previous_handler(recorders):
+    usr2 = recorders[signal.SIGUSR2]
+    with pytest.raises(Preempted, match="SIGUSR2 received: saved"), PreemptionGuard() as guard:
+        assert signal.getsignal(signal.SIGUSR2) == guard._handle
+        os.kill(os.getpid(), signal.SIGUSR2)
+        assert guard.requested and usr2.calls == []  # only a flag until a batch boundary
+        guard.stop("saved")
+    assert usr2.calls == [signal.SIGUSR2]  # e.g. submitit's checkpoint-and-requeue
+    assert {sig: signal.getsignal(sig) for sig in recorders} == recorders
+
+
+def test_a_signal_after_the_last_check_is_raised_again_on_exit(recorders):
+    with PreemptionGuard():
+        os.kill(os.getpid(), signal.SIGTERM)
+    assert recorders[signal.SIGTERM].calls == [signal.SIGTERM]
+    assert recorders[signal.SIGUSR2].calls == []
+
+
+def test_train_installs_its_handlers_only_while_it_runs(recorders, tmp_path, monkeypatch):
+    seen = []
+    real_evaluate = trainer.evaluate
+
+    def record_handlers(*args, **kwargs):
+        seen.append({sig: signal.getsignal(sig) for sig in recorders})
+        return real_evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(trainer, "evaluate", record_handlers)
+    trainer.train(compose_config("algo=dqn", "budget=smoke"), tmp_path / "done")
+    assert seen and all(during[sig] is not recorders[sig] for during in seen for sig in during)
+    assert {sig: signal.getsignal(sig) for sig in recorders} == recorders
+    with pytest.raises(ValueError):  # a failing run restores them too
+        trainer.train(compose_config("algo=dqn", "budget=smoke", "env.obs=x"), tmp_path / "bad")
+    assert {sig: signal.getsignal(sig) for sig in recorders} == recorders
+
+
+def test_preempted_run_in_process_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
+    """The signal lands mid-run (frame 1200: no periodic checkpoint there); the run saves
+    at that batch boundary, stops, and the rerun ends exactly where the reference does."""
+    overrides = ["algo=podqn", "budget=smoke", "budget.total_frames=2400",
+                 "budget.eval_every=400", "budget.checkpoint_every=800"]  # fmt: skip
+    reference = trainer.train(compose_config(*overrides), tmp_path / "reference")
+    before = signal.getsignal(signal.SIGUSR2)
+    real_evaluate = trainer.evaluate
+    calls = {"n": 0}
+
+    def signal_at_frame_1200(*args, **kwargs):
+        calls["n"] += 1
+        if calls["n"] == 4:  # evaluations at 0, 400, 800, 1200
+            os.kill(os.getpid(), signal.SIGUSR2)
+        return real_evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(trainer, "evaluate", signal_at_frame_1200)
+    with pytest.raises(Preempted, match="frame 1200"):
+        trainer.train(compose_config(*overrides), tmp_path / "resumed")
+    assert not (tmp_path / "resumed" / "summary.json").exists()
+    assert read_csv(tmp_path / "resumed" / "eval.csv")[-1]["frames"] == "1200"
+    assert signal.getsignal(signal.SIGUSR2) is before
+    monkeypatch.setattr(trainer, "evaluate", real_evaluate)
+    resumed = trainer.train(compose_config(*overrides), tmp_path / "resumed")
+    assert resumed["final"] == reference["final"] and resumed["best"] == reference["best"]
+    for name in ("eval.csv", "train.csv"):
+        ours, theirs = (read_csv(tmp_path / run / name) for run in ("resumed", "reference"))
+        drop = ("wall_time_s", "frames_per_s", "updates_per_s")
+        assert [{k: v for k, v in r.items() if k not in drop} for r in ours] == [
+            {k: v for k, v in r.items() if k not in drop} for r in theirs
+        ], name
+    ref_state = torch.load(tmp_path / "reference" / "checkpoint.pt", weights_only=False)
+    new_state = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)
+    for key, value in ref_state["loss"].items():
+        torch.testing.assert_close(new_state["loss"][key], value, rtol=0, atol=0)
+
+
+def cli(run_dir: Path) -> list[str]:
+    return [
+        sys.executable, "-m", "benchmarks.train", "algo=dqn", "budget=smoke",
+        "budget.total_frames=3200", "budget.eval_every=800", "budget.checkpoint_every=400",
+        "threads=1", "progress=false", f"hydra.run.dir={run_dir}",
+    ]  # fmt: skip
+
+
+def test_sigusr2_stops_a_cli_run_which_the_same_command_resumes_exactly(tmp_path):
+    reference = subprocess.run(cli(tmp_path / "reference"), cwd=ROOT, capture_output=True,
+                               text=True, timeout=300)  # fmt: skip
+    assert reference.returncode == 0, reference.stderr[-2000:]
+
+    run_dir = tmp_path / "preempted"
+    process = subprocess.Popen(cli(run_dir), cwd=ROOT, stdout=subprocess.PIPE,
+                               stderr=subprocess.PIPE, text=True)  # fmt: skip
+    deadline = time.monotonic() + 240
+    while not (run_dir / "checkpoint.pt").exists() and process.poll() is None:
+        assert time.monotonic() < deadline, "no checkpoint within 240 s"
+        time.sleep(0.01)
+    process.send_signal(signal.SIGUSR2)
+    _, stderr = process.communicate(timeout=240)
+    assert process.returncode != 0, "the run finished before the signal arrived"
+    assert "Preempted" in stderr and "SIGUSR2 received" in stderr, stderr[-2000:]
+    assert (run_dir / "checkpoint.pt").is_file() and not (run_dir / "summary.json").exists()
+    stopped_at = int(read_csv(run_dir / "train.csv")[-1]["frames"])
+    assert 400 <= stopped_at < 3200
+
+    again = subprocess.run(cli(run_dir), cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert f"[resume] {run_dir} from frame {stopped_at}" in again.stdout
+    assert metrics_only(read_csv(run_dir / "eval.csv")) == metrics_only(
+        read_csv(tmp_path / "reference" / "eval.csv")
+    )
+    ours, theirs = (
+        json.loads((d / "summary.json").read_text()) for d in (run_dir, tmp_path / "reference")
+    )
+    for key in ("status", "fingerprint", "frames", "episodes", "updates", "final", "best"):
+        assert ours[key] == theirs[key], key
