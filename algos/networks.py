@@ -6,6 +6,8 @@ Every network here is shared by all UAVs (parameter sharing, §4.4): it maps
 
 from __future__ import annotations
 
+import math
+
 import torch
 from tensordict import TensorDict, TensorDictBase
 from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
@@ -93,20 +95,47 @@ class MultiAgentGRU(TensorDictModuleBase):
         n = x.shape[-2]
         lead = x.shape[:-2]
         hidden = tensordict.get(HIDDEN_KEY, None)
+        is_init = tensordict.get("is_init").unsqueeze(-2).expand(*lead, n, 1)
+        if self.gru.recurrent_mode and len(lead) >= 1:
+            return self._sequences(tensordict, x, hidden, is_init)
         if hidden is None:
             hidden = x.new_zeros(*lead, n, 1, self.hidden_size)
-        is_init = tensordict.get("is_init").unsqueeze(-2).expand(*lead, n, 1)
-        recurrent = self.gru.recurrent_mode and len(lead) >= 1
-        if recurrent:  # [..., T, n] -> [..., n, T]: every agent is its own sequence
-            time_dim = len(lead) - 1
-            x, hidden, is_init = (t.movedim(time_dim + 1, time_dim) for t in (x, hidden, is_init))
         inner = TensorDict({"x": x, "h": hidden, "is_init": is_init}, batch_size=x.shape[:-1])
         inner = self.gru(inner)
-        y, next_hidden = inner.get("y"), inner.get(("next", "h"))
-        if recurrent:
-            y, next_hidden = (t.movedim(time_dim, time_dim + 1) for t in (y, next_hidden))
-        tensordict.set(MEMORY_KEY, y)
-        tensordict.set(("next", *HIDDEN_KEY), next_hidden)
+        tensordict.set(MEMORY_KEY, inner.get("y"))
+        tensordict.set(("next", *HIDDEN_KEY), inner.get(("next", "h")))
+        return tensordict
+
+    def _sequences(self, tensordict, x, hidden, is_init) -> TensorDictBase:
+        """Recurrent mode: [*outer, T, n] -> [outer * n, T], every agent its own sequence.
+
+        Flattened here, before GRUModule, which would otherwise copy each input to
+        flatten it, the hidden state included; without a stored hidden state (the
+        losses' case: sequences from the episode start) the zeros are an expanded
+        scalar rather than a `[*outer, T, n, 1, H]` tensor, since only step 0 is read.
+        Same GRU input and h_0, so the same values as flattening inside GRUModule.
+        """
+        *outer, steps, n = x.shape[:-1]
+
+        def flat(t: torch.Tensor) -> torch.Tensor:  # [*outer, T, n, ...] -> [outer*n, T, ...]
+            rest = t.shape[len(outer) + 2 :]
+            return t.movedim(len(outer) + 1, len(outer)).reshape(-1, steps, *rest)
+
+        if hidden is None:
+            hidden = x.new_zeros(()).expand(math.prod(outer) * n, steps, 1, self.hidden_size)
+        else:
+            hidden = flat(hidden)
+        inner = TensorDict(
+            {"x": flat(x), "h": hidden, "is_init": flat(is_init)},
+            batch_size=(math.prod(outer) * n, steps),
+        )
+        inner = self.gru(inner)
+
+        def unflat(t: torch.Tensor) -> torch.Tensor:  # the inverse of flat
+            return t.reshape(*outer, n, steps, *t.shape[2:]).movedim(len(outer), len(outer) + 1)
+
+        tensordict.set(MEMORY_KEY, unflat(inner.get("y")))
+        tensordict.set(("next", *HIDDEN_KEY), unflat(inner.get(("next", "h"))))
         return tensordict
 
 
