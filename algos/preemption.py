@@ -29,10 +29,12 @@ class Preempted(RuntimeError):
 
 def preemption_signals() -> tuple[signal.Signals, ...]:
     """SIGTERM and submitit's preemption signal ($SUBMITIT_PREEMPT_SIGNAL, default USR2)."""
-    name = os.environ.get("SUBMITIT_PREEMPT_SIGNAL", "USR2")
-    usr = getattr(signal, f"SIG{name}", None)
+    name = os.environ.get("SUBMITIT_PREEMPT_SIGNAL")
+    usr = getattr(signal, f"SIG{name or 'USR2'}", None)
     if not isinstance(usr, signal.Signals):
-        raise ValueError(f"SUBMITIT_PREEMPT_SIGNAL={name!r} names no signal (e.g. USR2)")
+        if name:  # asked for by name: a typo must not silently disable preemption
+            raise ValueError(f"SUBMITIT_PREEMPT_SIGNAL={name!r} names no signal (e.g. USR2)")
+        return (signal.SIGTERM,)  # a platform without SIGUSR2 (Windows)
     return tuple(dict.fromkeys((signal.SIGTERM, usr)))
 
 

@@ -15,7 +15,7 @@ import pytest
 import torch
 
 import algos.trainer as trainer
-from algos.preemption import Preempted, PreemptionGuard
+from algos.preemption import Preempted, PreemptionGuard, preemption_signals
 from tests.conftest import compose_config
 from tests.test_train import metrics_only, read_csv
 
@@ -160,3 +160,13 @@ def test_sigusr2_stops_a_cli_run_which_the_same_command_resumes_exactly(tmp_path
     )
     for key in ("status", "fingerprint", "frames", "episodes", "updates", "final", "best"):
         assert ours[key] == theirs[key], key
+
+
+def test_the_preemption_signal_follows_submitits_variable(monkeypatch):
+    monkeypatch.delenv("SUBMITIT_PREEMPT_SIGNAL", raising=False)
+    assert preemption_signals() == (signal.SIGTERM, signal.SIGUSR2)
+    monkeypatch.setenv("SUBMITIT_PREEMPT_SIGNAL", "USR1")
+    assert preemption_signals() == (signal.SIGTERM, signal.SIGUSR1)
+    monkeypatch.setenv("SUBMITIT_PREEMPT_SIGNAL", "NOPE")
+    with pytest.raises(ValueError, match="NOPE"):
+        preemption_signals()
