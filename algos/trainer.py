@@ -31,6 +31,7 @@ from tqdm.auto import tqdm
 
 from algos.base import Algorithm, LearnerConfig
 from algos.evaluation import evaluate, evaluation_video
+from algos.preemption import PreemptionGuard
 from algos.registry import get_algorithm
 from algos.run_folder import (
     EVAL_COLUMNS,
@@ -104,6 +105,9 @@ def make_replay_buffer(cfg, algo: Algorithm, device) -> TensorDictReplayBuffer:
             traj_key=("collector", "traj_ids"),
             strict_length=False,  # successful episodes are shorter than t_limit
             output_layout="batch_time",  # [32, t_limit] with ("collector", "mask")
+            # Episode bounds computed once per extend (which clears the cache), not at
+            # every sample: the same slices, ~0.25 ms less per update.
+            cache_values=True,
         )
     else:
         sampler = RandomSampler()
@@ -164,7 +168,14 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     """Run (or resume, or skip) one benchmark cell; return its summary.
 
     `cfg` is the typed config object (`OmegaConf.to_object` of the Hydra config).
+    SIGUSR2 / SIGTERM make it checkpoint at the next batch boundary and raise
+    `algos.preemption.Preempted`; the previous signal handlers are back afterwards.
     """
+    with PreemptionGuard() as guard:
+        return _train(cfg, run_path, guard)
+
+
+def _train(cfg: TrainConfig, run_path, guard: PreemptionGuard) -> dict[str, Any]:
     cfg.validate()
     device = resolve_device(cfg.device)
     run = RunFolder(run_path)
@@ -317,9 +328,13 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
             bar.set_postfix(
                 eps=f"{epsilon:.2f}", found=f"{state['eval_rows'][-1]['targets_found']:.1f}"
             )
-        if state["frames"] >= next_checkpoint or state["batches"] == n_batches:
+        if state["frames"] >= next_checkpoint or state["batches"] == n_batches or guard.requested:
             save_checkpoint()
             next_checkpoint = state["frames"] + checkpoint_every
+        if guard.requested:  # even after the last batch: the rerun writes the summary
+            bar.close()
+            collector.shutdown()
+            guard.stop(f"checkpoint at frame {state['frames']} in {run.path}; rerun to resume")
         bar.update(frames_per_batch)
     bar.close()
     collector.shutdown()
@@ -335,22 +350,30 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     return summary
 
 
-def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
-    """One gradient step on a batch of 32 episodes' worth of data."""
+def sample_batch(algo: Algorithm, buffer, cfg) -> TensorDictBase:
+    """One batch of 32 episodes' worth of data, as the loss reads it (timed on its own
+    by benchmarks.train_throughput)."""
     batch = buffer.sample()
     if algo.recurrent and batch.ndim == 1:  # full slices come back flat: [32 * T]
         batch = batch.reshape(cfg.algo.batch_episodes, -1)
-    batch = algo.prepare_batch(batch)
+    return algo.prepare_batch(batch)
+
+
+def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
+    """One gradient step on a batch of 32 episodes' worth of data."""
+    batch = sample_batch(algo, buffer, cfg)
     loss = loss_module(batch)["loss"]
     optimizer.zero_grad(set_to_none=True)
     loss.backward()
     norm = torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.algo.grad_clip)
     # Checked before the step, so the parameters (and checkpoints) stay finite; a
-    # non-finite Q at a real step makes the loss non-finite too.
-    if not (torch.isfinite(loss.detach()) & torch.isfinite(norm)):
-        raise DivergenceError(f"non-finite loss {loss.item()} / gradient norm {norm.item()}")
+    # non-finite Q at a real step makes the loss non-finite too. One host transfer for
+    # both values: on a GPU each .item() / bool() waits for the device.
+    loss_value, norm_value = torch.stack([loss.detach(), norm.to(loss.dtype)]).tolist()
+    if not (math.isfinite(loss_value) and math.isfinite(norm_value)):
+        raise DivergenceError(f"non-finite loss {loss_value} / gradient norm {norm_value}")
     optimizer.step()
-    return loss.item()
+    return loss_value
 
 
 def stop_diverged(
