@@ -25,7 +25,6 @@ import json
 import os
 import platform
 import tempfile
-import time
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -33,7 +32,8 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 
-from conf.run_identity import config_differences
+from conf.run_identity import RunConfigMismatch as RunConfigMismatch  # raised by claim()
+from conf.run_identity import claim_folder
 from envs.uav_search import EPISODE_METRICS
 
 METRICS = EPISODE_METRICS
@@ -86,14 +86,6 @@ def versions() -> dict[str, str]:
     return found
 
 
-class RunConfigMismatch(ValueError):
-    """A run folder holds a run of another config; the message lists the differences."""
-
-
-def _show(value: Any) -> str:
-    return json.dumps(value) if not isinstance(value, str) else value
-
-
 class RunFolder:
     """Paths and atomic I/O of one run."""
 
@@ -121,24 +113,11 @@ class RunFolder:
         recorded = (
             OmegaConf.to_container(OmegaConf.load(self.config)) if self.config.is_file() else {}
         )
-        differences = config_differences(recorded, config)
-        if not differences:
-            return None
-        if overwrite:
-            aside = self.path.with_name(
-                f"{self.path.name}.replaced-{time.strftime('%Y%m%d-%H%M%S')}"
-            )
-            self.path.rename(aside)
-            return aside
-        listed = "\n".join(
-            f"  {key}: recorded {_show(old)}, requested {_show(new)}"
-            for key, old, new in differences
+        remedy = (
+            "Use another out_dir (or hydra.run.dir), or pass overwrite=true to move the old "
+            "folder aside (it is renamed, never deleted)."
         )
-        raise RunConfigMismatch(
-            f"run folder {self.path} holds a run of another config ({len(differences)} "
-            f"key(s) differ):\n{listed}\nUse another out_dir (or hydra.run.dir), or pass "
-            "overwrite=true to move the old folder aside (it is renamed, never deleted)."
-        )
+        return claim_folder(self.path, recorded, config, overwrite, remedy)
 
     def finished_summary(self) -> dict[str, Any] | None:
         """The summary of a finished run, or None if the run has not finished."""

@@ -21,7 +21,6 @@ import json
 import os
 import platform
 import tempfile
-import time
 import tomllib
 from importlib import metadata
 from pathlib import Path
@@ -29,7 +28,7 @@ from typing import Any
 
 import yaml
 
-from conf.run_identity import config_differences
+from conf.run_identity import claim_folder
 from envs.uav_search import EPISODE_METRICS
 
 METRICS = EPISODE_METRICS
@@ -42,10 +41,6 @@ VERSION_PACKAGES = (
     ("benchmarl", "benchmarl"),
     ("uav-search-bench", "uav_search_bench"),
 )
-
-
-class RunConfigMismatch(ValueError):
-    """The run folder holds a run of another config; the message lists the differences."""
 
 
 def atomic_write_text(path: Path, text: str) -> None:
@@ -120,23 +115,11 @@ class RunFolder:
         if not self.config.is_file():
             return None
         recorded = yaml.safe_load(self.config.read_text(encoding="utf-8")) or {}
-        differences = config_differences(recorded, config)
-        if not differences:
-            return None
-        if overwrite:
-            aside = self.path.with_name(
-                f"{self.path.name}.replaced-{time.strftime('%Y%m%d-%H%M%S')}"
-            )
-            self.path.rename(aside)
-            return aside
-        listed = "\n".join(
-            f"  {key}: recorded {old!r}, requested {new!r}" for key, old, new in differences
+        remedy = (
+            "Use another --out, or pass --overwrite to move the old folder aside (it is "
+            "renamed, never deleted)."
         )
-        raise RunConfigMismatch(
-            f"run folder {self.path} holds a run of another config ({len(differences)} "
-            f"key(s) differ):\n{listed}\nUse another --out, or pass --overwrite to move the "
-            "old folder aside (it is renamed, never deleted)."
-        )
+        return claim_folder(self.path, recorded, config, overwrite, remedy)
 
     def write_config(self, config: dict[str, Any]) -> None:
         atomic_write_text(self.config, yaml.safe_dump(config, sort_keys=False))

@@ -13,7 +13,9 @@ from __future__ import annotations
 
 import hashlib
 import json
+import time
 from collections.abc import Iterable, Mapping
+from pathlib import Path
 from typing import Any
 
 PRESENTATION_KEYS = (
@@ -72,6 +74,43 @@ def config_differences(
         for k in keys
         if old.get(k, ABSENT) != new.get(k, ABSENT)
     ]
+
+
+class RunConfigMismatch(ValueError):
+    """A run folder holds a run of another config; the message lists the differences."""
+
+
+def _show(value: Any) -> str:
+    return json.dumps(value) if not isinstance(value, str) else value
+
+
+def claim_folder(
+    path: Path,
+    recorded: Mapping[str, Any],
+    requested: Mapping[str, Any],
+    overwrite: bool,
+    remedy: str,
+) -> Path | None:
+    """Check that the folder's `recorded` config is the `requested` one.
+
+    Agreeing configs return None. Otherwise `overwrite` renames the folder to
+    `<name>.replaced-<time>` and returns that path (nothing is ever deleted), and without
+    it `RunConfigMismatch` names every differing key with both values, then `remedy`.
+    """
+    differences = config_differences(recorded, requested)
+    if not differences:
+        return None
+    if overwrite:
+        aside = path.with_name(f"{path.name}.replaced-{time.strftime('%Y%m%d-%H%M%S')}")
+        path.rename(aside)
+        return aside
+    listed = "\n".join(
+        f"  {key}: recorded {_show(old)}, requested {_show(new)}" for key, old, new in differences
+    )
+    raise RunConfigMismatch(
+        f"run folder {path} holds a run of another config ({len(differences)} key(s) "
+        f"differ):\n{listed}\n{remedy}"
+    )
 
 
 def fingerprint(config: Mapping[str, Any]) -> str:
