@@ -48,11 +48,12 @@ bench-env: $(STAMP)
 bench-train: $(STAMP)
 	$(PY) -m benchmarks.train_throughput
 
-# Every registry entry x scenarios x UAV counts x seeds as one Hydra multirun, then one
-# report over all scenarios. Finished cells are skipped, so a grid can be completed in parts.
+# Every registry entry x scenarios x UAV counts as one Hydra multirun, each job training
+# all SEEDS side by side (one vmapped update), then one report over all scenarios.
+# Finished cells are skipped, so a grid can be completed in parts.
 reproduce: $(STAMP)
 	$(PY) -m benchmarks.train -m algo=$(ALGOS) env=$(SCENARIOS) env.n_uavs=$(UAVS) \
-	    seed=$(SEEDS) budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
+	    seed=$(firstword $(subst $(comma),$(space),$(SEEDS))) 'seeds=[$(SEEDS)]' budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
 	    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
 	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)
 

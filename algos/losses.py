@@ -16,14 +16,17 @@ unchanged), the mixers, recurrent mode, the distance functions.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
 from tensordict.nn import TensorDictModule, TensorDictSequential
+from torch.nn import functional as F
 from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import DQNLoss, LossModule
 from torchrl.objectives.utils import distance_loss
 
-from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY
+from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY, Algorithm
 from algos.networks import ACTION_VALUE_KEY, OBS_KEY
 
 MASK_KEY = ("collector", "mask")
@@ -153,3 +156,78 @@ class RecurrentTDLoss(LossModule):
         # Select, not multiply: padded steps may hold anything, and nan * 0 is nan.
         error = torch.where(mask, error, torch.zeros_like(error))
         return TensorDict(loss=error.sum() / mask.sum().clamp_min(1))
+
+
+# -- the same TD loss on plain tensors ---------------------------------------------------
+# For code that runs networks without TensorDict: the plain-PyTorch reference update
+# (benchmarks.update_reference) and the vmapped update of seeds side by side
+# (algos.stacked). Tests check it against the loss modules above on the same batch.
+Batch = dict[str, torch.Tensor]
+DISTANCES = {"l2": F.mse_loss, "smooth_l1": F.smooth_l1_loss, "l1": F.l1_loss}
+
+
+def batch_tensors(td: TensorDictBase, algo: Algorithm) -> Batch:
+    """The plain tensors a TD update reads, from a replay TensorDict (a sample or storage)."""
+    out = {
+        "obs": td.get(OBS_KEY),
+        "next_obs": td.get(("next", *OBS_KEY)),
+        "action": td.get(ACTION_KEY),
+        "terminated": td.get(("next", "terminated")),
+        "reward": td.get(("next", "reward") if algo.team_reward else ("next", "agents", "reward")),
+    }
+    if algo.uses_state:
+        out["state"], out["next_state"] = td.get("state"), td.get(("next", "state"))
+    if algo.recurrent:
+        mask = td.get(MASK_KEY, None)
+        out["mask"] = torch.ones(td.shape, dtype=torch.bool) if mask is None else mask
+    return out
+
+
+def plain_td_loss(
+    batch: Batch,
+    algo: Algorithm,
+    config,
+    q_online: Callable[[torch.Tensor], torch.Tensor],
+    q_target: Callable[[torch.Tensor], torch.Tensor],
+    mix_online: Callable | None = None,
+    mix_target: Callable | None = None,
+) -> torch.Tensor:
+    """The learner's TD loss from plain tensors; `q_*` map observations to Q `[*, n, A]`,
+    `mix_*(values, state)` per-UAV values `[*, n, 1]` to the team value `[*, 1]`.
+
+    The passes a correct update needs: feed-forward, the online net at o_t and the target
+    at o_{t+1} (Double DQN adds the online argmax at o_{t+1}); recurrent, one online and
+    one target pass over o_0..o_T (the online argmax comes from the same online pass).
+    """
+    recurrent = algo.recurrent
+    action = batch["action"].unsqueeze(-1)
+    if recurrent:  # o_0..o_T: the first observation, then every next one
+        obs = torch.cat([batch["obs"][:, :1], batch["next_obs"]], dim=1)
+        q_all = q_online(obs)
+        q, q_next_online = q_all[:, :-1], q_all[:, 1:]
+    else:
+        q = q_online(batch["obs"])
+    chosen = q.gather(-1, action)
+    with torch.no_grad():
+        q_next = q_target(obs)[:, 1:] if recurrent else q_target(batch["next_obs"])
+        if algo.double_dqn:
+            if not recurrent:
+                q_next_online = q_online(batch["next_obs"])
+            next_value = q_next.gather(-1, q_next_online.argmax(-1, keepdim=True))
+        else:
+            next_value = q_next.max(-1, keepdim=True).values
+    terminated = batch["terminated"]
+    if mix_online is not None:
+        chosen = mix_online(chosen, batch.get("state"))
+        with torch.no_grad():
+            next_value = mix_target(next_value, batch.get("next_state"))
+    else:
+        terminated = terminated.unsqueeze(-2)
+    bootstrap = (~terminated).to(next_value.dtype)
+    target = batch["reward"] * config.reward_scale + config.gamma * bootstrap * next_value
+    distance = DISTANCES[config.loss_function]
+    error = distance(chosen.squeeze(-1), target.squeeze(-1), reduction="none")
+    if not recurrent:
+        return error.mean()
+    mask = batch["mask"].reshape(*batch["mask"].shape, *(1,) * (error.ndim - 2)).expand_as(error)
+    return torch.where(mask, error, torch.zeros_like(error)).sum() / mask.sum().clamp_min(1)

@@ -43,13 +43,26 @@ class Conv1dFeatures(nn.Module):
             nn.Conv1d(channels, 1, kernel_size=3, stride=1, padding=1),
         )
         self.out_features = (self.padded_dim - kernel_1) // stride_1 + 1
+        self.as_matmul = False
+        """Compute both convolutions as matmuls over unfolded windows (the same values to
+        float tolerance): `algos.stacked` sets it, because under torch.vmap a convolution
+        with per-seed weights becomes a slow grouped convolution, a matmul a batched one."""
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         lead = obs.shape[:-1]
         signal = obs.reshape(-1, 1, self.obs_dim)
         if self.padded_dim > self.obs_dim:
             signal = nn.functional.pad(signal, (0, self.padded_dim - self.obs_dim))
-        return self.conv(signal).reshape(*lead, self.out_features)
+        features = self._matmul_conv(signal) if self.as_matmul else self.conv(signal)
+        return features.reshape(*lead, self.out_features)
+
+    def _matmul_conv(self, signal: torch.Tensor) -> torch.Tensor:
+        conv_1, _, conv_2 = self.conv
+        windows = signal[:, 0].unfold(-1, conv_1.kernel_size[0], conv_1.stride[0])  # [N, L, k]
+        hidden = torch.relu(windows @ conv_1.weight[:, 0].T + conv_1.bias)  # [N, L, C]
+        hidden = nn.functional.pad(hidden, (0, 0, 1, 1))  # conv_2's padding=1 along L
+        windows = hidden.unfold(1, conv_2.kernel_size[0], 1)  # [N, L, C, 3]
+        return torch.einsum("nlck,ck->nl", windows, conv_2.weight[0]) + conv_2.bias
 
 
 class DuelingHead(nn.Module):

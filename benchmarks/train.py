@@ -7,7 +7,8 @@
 Each cell writes to <out_dir>/<budget>/<scenario>/<algo>/n<n_uavs>/seed<seed>/ (each of
 the first three levels with its section's other overrides as "@k=v,..."); a finished cell
 is skipped on re-launch and an interrupted one resumes from its checkpoint. `seeds=[..]`
-trains several seeds one after another in one job, into sibling seed<s> folders.
+trains several seeds side by side in one job (`algos.trainer.train_seeds`: one vmapped
+update for all of them), into sibling seed<s> folders that single runs would write.
 
 The job returns its score (SPEC §7: mean targets found over the last 5 evaluations,
 averaged over `seeds`), which is what a sweeper such as the Optuna one maximises.
@@ -30,17 +31,21 @@ register_configs()
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float:
     from algos.run_folder import RunFolder
-    from algos.trainer import train  # heavy imports after Hydra has validated the config
+    from algos.trainer import train, train_seeds  # heavy imports after Hydra validated cfg
 
     typed = OmegaConf.to_object(cfg)
     job_dir = Path(HydraConfig.get().runtime.output_dir)
     seeds = list(typed.seeds) or [typed.seed]
+    # Each seed is recorded exactly as a single run of it would be.
+    run_dirs = {s: job_dir if s == typed.seed else job_dir.with_name(f"seed{s}") for s in seeds}
+    if len(seeds) == 1:
+        single = dataclasses.replace(typed, seed=seeds[0], seeds=[])
+        summaries = {seeds[0]: train(single, run_dirs[seeds[0]])}
+    else:
+        summaries = train_seeds(typed, run_dirs)
     scores = []
     for seed in seeds:
-        # Each seed is recorded exactly as a single run of it would be.
-        single = dataclasses.replace(typed, seed=seed, seeds=[])
-        run_dir = job_dir if seed == typed.seed else job_dir.with_name(f"seed{seed}")
-        summary = train(single, run_dir)
+        summary, run_dir = summaries[seed], run_dirs[seed]
         scores.append(RunFolder(run_dir).score())
         final = summary["final"]
         print(

@@ -22,6 +22,19 @@ replay_episodes), so what is timed is what `train()` runs:
   the sampling alone is timed too (`trainer.sample_batch` vs the reference's index),
   and `compute real/ref` compares the updates without it. Real and reference calls
   alternate, so a change of machine load hits both alike;
+- FLOPs: `gflop_per_update` counts the reference update's floating-point operations
+  (`torch.utils.flop_counter`: the matmuls and convolutions of forward and backward,
+  which the real update shares), `achieved_gflops` is that times the real update's
+  rate, and `gemm_gflops` is this machine's rate on one large float32 matmul at the same
+  thread count, measured in the same run: `of_gemm_peak` says how close an update
+  comes to what the hardware gives a dense matmul (the small GRU matmuls of a
+  recurrent update cannot reach it; the bound a faster update would hit);
+- seeds side by side (`--seeds S`, default 5): `algos.stacked.StackedUpdate` over S
+  copies of the learner, each with its own sample (what `train_seeds` runs per update);
+  `stacked_updates_per_s` is per seed, and `stacked_speedup` is S real updates' time
+  over one stacked update's (above 1: training the S seeds together beats one by one);
+- `--set KEY=VALUE`: extra config overrides for every learner (e.g.
+  `algo.batch_episodes=32` to compare at one batch size across tuned defaults);
 - `--profile`: a cProfile top-15 (by own time) of the real update of every cell whose
   `real/ref` is above 1.3.
 
@@ -51,10 +64,13 @@ from typing import Any
 import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
+from torch.utils.flop_counter import FlopCounterMode
 
 from algos import trainer
+from algos.losses import batch_tensors
 from algos.registry import ALGORITHMS, get_algorithm
 from algos.run_folder import write_csv
+from algos.stacked import StackedUpdate
 from benchmarks import text_table
 from benchmarks.update_reference import ReferenceUpdate, TensorReplay
 from conf.schema import register_configs
@@ -62,8 +78,8 @@ from conf.schema import register_configs
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
 WARMUP_UPDATES = 3
 WARMUP_BATCHES = 1
-FULL = {"algos": tuple(ALGORITHMS), "n_uavs": (3, 5), "updates": 20, "batches": 3}
-QUICK = {"algos": ("dqn", "podqn"), "n_uavs": (3,), "updates": 2, "batches": 1}
+FULL = {"algos": tuple(ALGORITHMS), "n_uavs": (3, 5), "updates": 20, "batches": 3, "seeds": 5}
+QUICK = {"algos": ("dqn", "podqn"), "n_uavs": (3,), "updates": 2, "batches": 1, "seeds": 2}
 PROFILE_ABOVE = 1.3  # real/ref above which --profile prints where the real update's time goes
 PROFILE_TOP = 15
 EPISODES = 1_000  # the horizon of s_per_1k_episodes
@@ -82,6 +98,14 @@ CSV_COLUMNS = (
     "sample_ms",
     "ref_sample_ms",
     "compute_real_over_ref",
+    "stacked_seeds",
+    "stacked_updates_per_s",
+    "stacked_speedup",
+    "gflop_per_update",
+    "achieved_gflops",
+    "gemm_gflops",
+    "of_gemm_peak",
+    "batch_episodes",
     "updates_per_episode",
     "collect_s_per_1k_episodes",
     "update_s_per_1k_episodes",
@@ -97,27 +121,66 @@ def compose_config(*overrides: str):
     return OmegaConf.to_object(cfg)
 
 
-UPDATE_COLUMNS = CSV_COLUMNS[
-    CSV_COLUMNS.index("updates_per_s") : CSV_COLUMNS.index("updates_per_episode")
-]
+UPDATE_COLUMNS = CSV_COLUMNS[CSV_COLUMNS.index("updates_per_s") : CSV_COLUMNS.index("gemm_gflops")]
+GEMM_SIZE = 1024  # the square float32 matmul whose rate stands for the hardware's peak
+GEMM_REPEATS = 7
+
+
+def gemm_gflops(repeats: int = GEMM_REPEATS) -> float:
+    """Median GFLOP/s of a GEMM_SIZE^3 float32 matmul at the current torch thread count."""
+    a, b = torch.randn(GEMM_SIZE, GEMM_SIZE), torch.randn(GEMM_SIZE, GEMM_SIZE)
+    torch.mm(a, b)  # warm-up
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        torch.mm(a, b)
+        times.append(time.perf_counter() - start)
+    return 2 * GEMM_SIZE**3 / statistics.median(times) / 1e9
+
+
+def update_flops(reference: ReferenceUpdate, replay: TensorReplay) -> float:
+    """Floating-point operations of one reference update (forward, backward, Adam)."""
+    batch = replay.sample()
+    with FlopCounterMode(display=False) as counter:
+        reference.step(batch)
+    return float(counter.get_total_flops())
 
 
 def measure_updates(
-    algo, cfg, buffer, loss_module, target_updater, optimizer, n_updates: int, profile: bool
+    algo,
+    cfg,
+    buffer,
+    loss_module,
+    target_updater,
+    optimizer,
+    n_updates: int,
+    profile: bool,
+    seeds: int = 1,
 ) -> dict[str, float]:
-    """Median times of the real update, the reference update and each one's sampling."""
+    """Median times of the real update, the reference update, each one's sampling, and
+    (seeds > 1) one stacked update of `seeds` copies."""
     reference = ReferenceUpdate(algo, loss_module, cfg)
     replay = TensorReplay(buffer, algo, cfg.algo.batch_episodes, cfg.env.t_limit, cfg.seed)
+    stack = StackedUpdate(
+        algo, cfg, *([m] * seeds for m in (loss_module, optimizer, target_updater))
+    )
 
     def real() -> None:
         trainer.update(algo, buffer, loss_module, optimizer, cfg)
         target_updater.step()
+
+    def stacked() -> None:
+        samples = [
+            batch_tensors(trainer.sample_batch(algo, buffer, cfg), algo) for _ in range(seeds)
+        ]
+        stack.step({key: torch.stack([s[key] for s in samples]) for key in samples[0]})
 
     calls = {  # in this order, round after round
         "real": real,
         "reference": lambda: reference.step(replay.sample()),
         "sample": lambda: trainer.sample_batch(algo, buffer, cfg),
         "ref_sample": replay.sample,
+        "stacked": stacked,
     }
     times = {name: [] for name in calls}
     for index in range(WARMUP_UPDATES + n_updates):
@@ -128,6 +191,7 @@ def measure_updates(
             if index >= WARMUP_UPDATES:
                 times[name].append(elapsed)
     t = {name: statistics.median(values) for name, values in times.items()}
+    gflop = update_flops(reference, replay) / 1e9
     over = t["real"] / t["reference"]
     if profile and over > PROFILE_ABOVE:
         print_profile(real, n_updates, f"{cfg.algo.name} n={cfg.env.n_uavs}: real/ref {over:.2f}")
@@ -140,6 +204,11 @@ def measure_updates(
         "compute_real_over_ref": round(
             (t["real"] - t["sample"]) / max(t["reference"] - t["ref_sample"], 1e-9), 2
         ),
+        "stacked_seeds": seeds,
+        "stacked_updates_per_s": round(seeds / t["stacked"], 2),
+        "stacked_speedup": round(seeds * t["real"] / t["stacked"], 2),
+        "gflop_per_update": round(gflop, 4),
+        "achieved_gflops": round(gflop / t["real"], 2),
     }
 
 
@@ -166,9 +235,17 @@ def measure_cell(
     n_batches: int,
     seed: int = 0,
     profile: bool = False,
+    overrides: Sequence[str] = (),
+    peak_gflops: float = math.nan,
+    seeds: int = 1,
 ) -> dict[str, Any]:
+    learner_overrides = overrides if get_algorithm(algo_name).learns else ()
     cfg = compose_config(
-        f"algo={algo_name}", f"env.n_uavs={n_uavs}", f"threads={threads}", f"seed={seed}"
+        f"algo={algo_name}",
+        f"env.n_uavs={n_uavs}",
+        f"threads={threads}",
+        f"seed={seed}",
+        *learner_overrides,
     )
     cfg.validate()
     device = trainer.resolve_device(cfg.device)
@@ -206,7 +283,7 @@ def measure_cell(
     rates = dict.fromkeys(UPDATE_COLUMNS, math.nan)
     if algo.learns:
         rates = measure_updates(
-            algo, cfg, buffer, loss_module, target_updater, optimizer, n_updates, profile
+            algo, cfg, buffer, loss_module, target_updater, optimizer, n_updates, profile, seeds
         )
     updates_per_s = rates["updates_per_s"]
 
@@ -223,6 +300,9 @@ def measure_cell(
         "updates_timed": n_updates if algo.learns else 0,
         "frames_per_s": round(frames_per_s, 1),
         **rates,
+        "gemm_gflops": round(peak_gflops, 1),
+        "of_gemm_peak": round(rates["achieved_gflops"] / peak_gflops, 3),
+        "batch_episodes": cfg.algo.batch_episodes if algo.learns else math.nan,
         "updates_per_episode": ratio,
         "collect_s_per_1k_episodes": round(collect_s, 2),
         "update_s_per_1k_episodes": round(update_s, 2),
@@ -241,6 +321,11 @@ TABLE = (  # (column, title, format)
     ("sample_ms", "sample ms", "{:>9.2f}"),
     ("ref_sample_ms", "ref sample ms", "{:>13.2f}"),
     ("compute_real_over_ref", "compute real/ref", "{:>16.2f}"),
+    ("stacked_updates_per_s", "upd/s/seed stacked", "{:>18.1f}"),
+    ("stacked_speedup", "stacked speed-up", "{:>16.2f}"),
+    ("gflop_per_update", "GFLOP/upd", "{:>9.3f}"),
+    ("achieved_gflops", "GFLOP/s", "{:>7.1f}"),
+    ("of_gemm_peak", "of gemm peak", "{:>12.2f}"),
     ("s_per_1k_episodes", "s/1k episodes", "{:>13.1f}"),
 )
 
@@ -266,6 +351,15 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     parser.add_argument(
         "--quick", action="store_true", help="smoke test: dqn,podqn, n_uavs=3, 1 batch, 2 updates"
     )
+    parser.add_argument(
+        "--set",
+        dest="overrides",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="config override for every learner, e.g. algo.batch_episodes=32 (repeatable)",
+    )
+    parser.add_argument("--seeds", type=int, help="seeds side by side in the stacked update (5)")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=Path("bench_out/train_throughput.csv"))
     args = parser.parse_args(argv)
@@ -277,10 +371,11 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     n_uavs_grid = n_uavs_grid or list(defaults["n_uavs"])
     n_updates = args.updates if args.updates is not None else defaults["updates"]
     n_batches = args.batches if args.batches is not None else defaults["batches"]
+    n_seeds = args.seeds if args.seeds is not None else defaults["seeds"]
     for name in algos:
         get_algorithm(name)  # fail on a typo before anything runs
-    if min(*args.threads, n_updates, n_batches) < 1:
-        parser.error("--threads, --updates and --batches must be >= 1")
+    if min(*args.threads, n_updates, n_batches, n_seeds) < 1:
+        parser.error("--threads, --updates, --batches and --seeds must be >= 1")
     logging.getLogger("torchrl").setLevel(logging.WARNING)
 
     load, cores = text_table.cpu_load()
@@ -295,13 +390,27 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
     rows = []
     for threads in args.threads:
         torch.set_num_threads(threads)
+        peak = gemm_gflops()
+        print(
+            f"-- {threads} thread(s): {GEMM_SIZE}^3 float32 matmul at {peak:.1f} GFLOP/s",
+            flush=True,
+        )
         for name in algos:
             for n_uavs in n_uavs_grid:
                 with warnings.catch_warnings():
                     # e.g. the parameter-less random policy
                     warnings.simplefilter("ignore", UserWarning)
                     row = measure_cell(
-                        name, n_uavs, threads, n_updates, n_batches, args.seed, args.profile
+                        name,
+                        n_uavs,
+                        threads,
+                        n_updates,
+                        n_batches,
+                        args.seed,
+                        args.profile,
+                        args.overrides,
+                        peak,
+                        n_seeds,
                     )
                 rows.append(row)
                 print(text_table.row(TABLE, row), flush=True)

@@ -28,31 +28,9 @@ import copy
 import torch
 from tensordict import TensorDictBase
 from torch import nn
-from torch.nn import functional as F
 
-from algos.base import ACTION_KEY, Algorithm
-from algos.losses import MASK_KEY
-from algos.networks import OBS_KEY
-
-DISTANCES = {"l2": F.mse_loss, "smooth_l1": F.smooth_l1_loss, "l1": F.l1_loss}
-Batch = dict[str, torch.Tensor]
-
-
-def batch_tensors(td: TensorDictBase, algo: Algorithm) -> Batch:
-    """The plain tensors a TD update reads, from a replay TensorDict (a sample or storage)."""
-    out = {
-        "obs": td.get(OBS_KEY),
-        "next_obs": td.get(("next", *OBS_KEY)),
-        "action": td.get(ACTION_KEY),
-        "terminated": td.get(("next", "terminated")),
-        "reward": td.get(("next", "reward") if algo.team_reward else ("next", "agents", "reward")),
-    }
-    if algo.uses_state:
-        out["state"], out["next_state"] = td.get("state"), td.get(("next", "state"))
-    if algo.recurrent:
-        mask = td.get(MASK_KEY, None)
-        out["mask"] = torch.ones(td.shape, dtype=torch.bool) if mask is None else mask
-    return out
+from algos.base import Algorithm
+from algos.losses import Batch, batch_tensors, plain_td_loss
 
 
 class TensorReplay:
@@ -110,7 +88,6 @@ class ReferenceUpdate:
 
     def __init__(self, algo: Algorithm, loss_module, cfg):
         self.algo, self.config = algo, cfg.algo
-        self.distance = DISTANCES[cfg.algo.loss_function]
         online = plain_copy(loss_module.value_network, loss_module.value_network_params, True)
         target = plain_copy(
             loss_module.value_network, loss_module.target_value_network_params, False
@@ -141,40 +118,20 @@ class ReferenceUpdate:
 
     def loss(self, batch: Batch) -> torch.Tensor:
         """The TD loss of one batch (the real loss module's value on the same data)."""
-        recurrent, cfg = self.algo.recurrent, self.config
-        action = batch["action"].unsqueeze(-1)
-        if recurrent:  # o_0..o_T from the first observation and every next one
-            obs = torch.cat([batch["obs"][:, :1], batch["next_obs"]], dim=1)
-            q_all = self._q(self.online, obs)
-            q, q_next_online = q_all[:, :-1], q_all[:, 1:]
-        else:
-            q = self._q(self.online, batch["obs"])
-        chosen = q.gather(-1, action)  # [*, n, 1]
-        with torch.no_grad():
-            q_next = self._q(self.target, obs)[:, 1:] if recurrent else None
-            if not recurrent:
-                q_next = self._q(self.target, batch["next_obs"])
-            if self.algo.double_dqn:
-                if not recurrent:
-                    q_next_online = self._q(self.online, batch["next_obs"])
-                next_value = q_next.gather(-1, q_next_online.argmax(-1, keepdim=True))
-            else:
-                next_value = q_next.max(-1, keepdim=True).values
-        terminated = batch["terminated"]
-        if self.mixer is not None:  # team value [*, 1] from the per-UAV values [*, n, 1]
-            chosen = self._mix(self.mixer, chosen, batch.get("state"))
-            with torch.no_grad():
-                next_value = self._mix(self.target_mixer, next_value, batch.get("next_state"))
-        else:
-            terminated = terminated.unsqueeze(-2)
-        bootstrap = (~terminated).to(next_value.dtype)
-        target = batch["reward"] * cfg.reward_scale + cfg.gamma * bootstrap * next_value
-        error = self.distance(chosen.squeeze(-1), target.squeeze(-1), reduction="none")
-        if not recurrent:
-            return error.mean()
-        mask = batch["mask"].reshape(*batch["mask"].shape, *(1,) * (error.ndim - 2))
-        mask = mask.expand_as(error)
-        return torch.where(mask, error, torch.zeros_like(error)).sum() / mask.sum().clamp_min(1)
+        mixers = {}
+        if self.mixer is not None:
+            mixers = {
+                "mix_online": lambda values, state: self._mix(self.mixer, values, state),
+                "mix_target": lambda values, state: self._mix(self.target_mixer, values, state),
+            }
+        return plain_td_loss(
+            batch,
+            self.algo,
+            self.config,
+            lambda obs: self._q(self.online, obs),
+            lambda obs: self._q(self.target, obs),
+            **mixers,
+        )
 
     def step(self, batch: Batch) -> torch.Tensor:
         """loss, backward, clip, Adam step, target update: what `trainer.update` does."""

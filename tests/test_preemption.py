@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 import torch
 
+import algos.cell as cell_module
 import algos.trainer as trainer
 from algos.preemption import Preempted, PreemptionGuard, preemption_signals
 from tests.conftest import compose_config
@@ -69,13 +70,13 @@ def test_a_signal_after_the_last_check_is_raised_again_on_exit(recorders):
 
 def test_train_installs_its_handlers_only_while_it_runs(recorders, tmp_path, monkeypatch):
     seen = []
-    real_evaluate = trainer.evaluate
+    real_evaluate = cell_module.evaluate
 
     def record_handlers(*args, **kwargs):
         seen.append({sig: signal.getsignal(sig) for sig in recorders})
         return real_evaluate(*args, **kwargs)
 
-    monkeypatch.setattr(trainer, "evaluate", record_handlers)
+    monkeypatch.setattr(cell_module, "evaluate", record_handlers)
     trainer.train(compose_config("algo=dqn", "budget=smoke"), tmp_path / "done")
     assert seen and all(during[sig] is not recorders[sig] for during in seen for sig in during)
     assert {sig: signal.getsignal(sig) for sig in recorders} == recorders
@@ -91,7 +92,7 @@ def test_preempted_run_in_process_resumes_to_the_uninterrupted_result(tmp_path, 
                  "budget.eval_every=400", "budget.checkpoint_every=800"]  # fmt: skip
     reference = trainer.train(compose_config(*overrides), tmp_path / "reference")
     before = signal.getsignal(signal.SIGUSR2)
-    real_evaluate = trainer.evaluate
+    real_evaluate = cell_module.evaluate
     calls = {"n": 0}
 
     def signal_at_frame_1200(*args, **kwargs):
@@ -100,13 +101,13 @@ def test_preempted_run_in_process_resumes_to_the_uninterrupted_result(tmp_path, 
             os.kill(os.getpid(), signal.SIGUSR2)
         return real_evaluate(*args, **kwargs)
 
-    monkeypatch.setattr(trainer, "evaluate", signal_at_frame_1200)
+    monkeypatch.setattr(cell_module, "evaluate", signal_at_frame_1200)
     with pytest.raises(Preempted, match="frame 1200"):
         trainer.train(compose_config(*overrides), tmp_path / "resumed")
     assert not (tmp_path / "resumed" / "summary.json").exists()
     assert read_csv(tmp_path / "resumed" / "eval.csv")[-1]["frames"] == "1200"
     assert signal.getsignal(signal.SIGUSR2) is before
-    monkeypatch.setattr(trainer, "evaluate", real_evaluate)
+    monkeypatch.setattr(cell_module, "evaluate", real_evaluate)
     resumed = trainer.train(compose_config(*overrides), tmp_path / "resumed")
     assert resumed["final"] == reference["final"] and resumed["best"] == reference["best"]
     for name in ("eval.csv", "train.csv"):

@@ -24,7 +24,7 @@ from torchrl.envs import ExplorationType, set_exploration_type
 import algos.trainer as trainer
 from algos.evaluation import evaluate
 from algos.registry import get_algorithm
-from algos.training_log import TrainingLogger
+from algos.training_log import TrainingLogger, make_logger
 from benchmarks import demo, replay
 from benchmarks.replay_run import ReplayError, load_run, play
 from tests.conftest import compose_config
@@ -201,7 +201,7 @@ def test_csv_and_tensorboard_loggers_take_no_video(tmp_path):
     assert not TrainingLogger(None, videos=True).wants_video
     for name in ("csv", "tensorboard"):
         cfg = compose_config("algo=dqn", "budget=smoke", f"logger={name}")
-        logger = trainer.make_logger(cfg, tmp_path / name)
+        logger = make_logger(cfg, tmp_path / name)
         assert not logger.wants_video
         logger.log_video(torch.zeros(2, 4, 4, 3, dtype=torch.uint8).numpy(), step=0)  # no-op
 

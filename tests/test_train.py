@@ -14,6 +14,7 @@ import torch
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
+import algos.cell as cell_module
 import algos.trainer as trainer
 from algos import ALGORITHMS, get_algorithm
 from algos.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS, RunConfigMismatch
@@ -84,7 +85,7 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(algo, tmp_path, mon
                  "budget.eval_every=800", "budget.checkpoint_every=800"]  # fmt: skip
     reference = trainer.train(compose_config(*overrides), tmp_path / "reference")
 
-    real_evaluate = trainer.evaluate
+    real_evaluate = cell_module.evaluate
     calls = {"n": 0}
 
     def crash_on_fourth_evaluation(*args, **kwargs):
@@ -93,14 +94,14 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(algo, tmp_path, mon
             raise KeyboardInterrupt
         return real_evaluate(*args, **kwargs)
 
-    monkeypatch.setattr(trainer, "evaluate", crash_on_fourth_evaluation)
+    monkeypatch.setattr(cell_module, "evaluate", crash_on_fourth_evaluation)
     with pytest.raises(KeyboardInterrupt):
         trainer.train(compose_config(*overrides), tmp_path / "resumed")
     assert not (tmp_path / "resumed" / "summary.json").exists()
     assert [r["frames"] for r in read_csv(tmp_path / "resumed" / "eval.csv")] == [
         "0", "800", "1600",
     ]  # fmt: skip
-    monkeypatch.setattr(trainer, "evaluate", real_evaluate)
+    monkeypatch.setattr(cell_module, "evaluate", real_evaluate)
     resumed = trainer.train(compose_config(*overrides), tmp_path / "resumed")
 
     assert metrics_only(read_csv(tmp_path / "resumed" / "eval.csv")) == metrics_only(
@@ -203,7 +204,7 @@ def test_a_finished_folder_refuses_another_config_naming_the_keys(tmp_path):
 
 def test_an_interrupted_folder_resumes_only_for_its_own_config(tmp_path, monkeypatch):
     overrides = ["algo=dqn", "budget=smoke", "budget.checkpoint_every=800"]
-    real_evaluate = trainer.evaluate
+    real_evaluate = cell_module.evaluate
     calls = {"n": 0}
 
     def crash_on_third_evaluation(*args, **kwargs):
@@ -212,10 +213,10 @@ def test_an_interrupted_folder_resumes_only_for_its_own_config(tmp_path, monkeyp
             raise KeyboardInterrupt
         return real_evaluate(*args, **kwargs)
 
-    monkeypatch.setattr(trainer, "evaluate", crash_on_third_evaluation)
+    monkeypatch.setattr(cell_module, "evaluate", crash_on_third_evaluation)
     with pytest.raises(KeyboardInterrupt):
         trainer.train(compose_config(*overrides), tmp_path)
-    monkeypatch.setattr(trainer, "evaluate", real_evaluate)
+    monkeypatch.setattr(cell_module, "evaluate", real_evaluate)
     with pytest.raises(RunConfigMismatch, match=r"budget\.total_frames"):
         trainer.train(compose_config(*overrides, "budget.total_frames=2400"), tmp_path)
     resumed = trainer.train(compose_config(*overrides), tmp_path)

@@ -10,9 +10,10 @@ import pytest
 import torch
 
 from algos import trainer
+from algos.losses import batch_tensors
 from algos.registry import get_algorithm
 from benchmarks import train_throughput
-from benchmarks.update_reference import ReferenceUpdate, TensorReplay, batch_tensors
+from benchmarks.update_reference import ReferenceUpdate, TensorReplay
 from tests.conftest import compose_config
 
 RATES = ("frames_per_s", "updates_per_s", "ref_updates_per_s", "s_per_1k_episodes")

@@ -1,0 +1,341 @@
+"""One benchmark cell's run (algorithm, scenario, UAV count, seed): its run folder,
+components, counters, evaluations and checkpoints, on its own random stream.
+
+`algos.trainer` drives cells: `train` one, `train_seeds` several side by side.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from collections.abc import Iterator, Sequence
+from typing import Any
+
+import torch
+from omegaconf import OmegaConf
+from tqdm.auto import tqdm
+
+from algos.components import (
+    EVAL_SEED_OFFSET,
+    DivergenceError,
+    buffer_restore,
+    buffer_snapshot,
+    epsilon_at,
+    make_collector,
+    make_env,
+    make_learner,
+    make_policy,
+    make_replay_buffer,
+    replay_episodes,
+    resolve_device,
+    sample_batch,
+    update,
+    with_transforms,
+)
+from algos.evaluation import evaluate, evaluation_video
+from algos.losses import Batch, batch_tensors
+from algos.preemption import PreemptionGuard
+from algos.registry import get_algorithm
+from algos.run_folder import (
+    EVAL_COLUMNS,
+    METRICS,
+    TRAIN_COLUMNS,
+    RunFolder,
+    atomic_write_text,
+    versions,
+    write_csv,
+)
+from algos.training_log import make_logger
+from conf.run_identity import fingerprint
+from conf.schema import TrainConfig
+
+
+class Cell:
+    """One benchmark cell's run: its run folder, components, counters and evaluations.
+
+    Everything a cell does after `start` draws from its own torch RNG stream (`rng`), so
+    cells trained side by side draw exactly what each would draw alone.
+    """
+
+    def __init__(self, cfg: TrainConfig, run_path):
+        cfg.validate()
+        self.cfg = cfg
+        self.device = resolve_device(cfg.device)
+        self.run = RunFolder(run_path)
+        self.config = OmegaConf.to_container(OmegaConf.structured(cfg))
+        self.fingerprint = fingerprint(self.config)
+        moved = self.run.claim(self.config, overwrite=cfg.overwrite)
+        if moved is not None:
+            print(f"[overwrite] moved the old run to {moved}")
+        self.finished = self.run.finished_summary()
+        if self.finished is not None:
+            print(f"[skip] {self.run.path} already finished")
+        self._rng_state: dict[str, torch.Tensor] = {}
+
+    # -- the cell's own random stream ----------------------------------------------------
+    def _get_rng(self) -> dict[str, torch.Tensor]:
+        state = {"cpu": torch.get_rng_state()}
+        if self.device.type == "cuda":
+            state["cuda"] = torch.cuda.get_rng_state(self.device)
+        return state
+
+    def _set_rng(self, state: dict[str, torch.Tensor]) -> None:
+        torch.set_rng_state(state["cpu"])
+        if "cuda" in state:
+            torch.cuda.set_rng_state(state["cuda"], self.device)
+
+    @contextlib.contextmanager
+    def rng(self) -> Iterator[None]:
+        outer = self._get_rng()
+        self._set_rng(self._rng_state)
+        try:
+            yield
+        finally:
+            self._rng_state = self._get_rng()
+            self._set_rng(outer)
+
+    # -- build, resume, first evaluation -------------------------------------------------
+    def start(self) -> None:
+        cfg, device = self.cfg, self.device
+        if cfg.threads > 0:
+            torch.set_num_threads(cfg.threads)
+        self.run.path.mkdir(parents=True, exist_ok=True)
+        atomic_write_text(self.run.config, OmegaConf.to_yaml(self.config))
+        outer = self._get_rng()
+        torch.manual_seed(cfg.seed)
+        self._rng_state = self._get_rng()
+        self._set_rng(outer)
+        with self.rng():
+            self._build(cfg, device)
+        self.bar = tqdm(
+            total=self.n_batches * self.frames_per_batch,
+            initial=self.state["frames"],
+            unit="frame",
+            disable=not cfg.progress,
+            desc=f"{cfg.algo.name} n={cfg.env.n_uavs} s={cfg.seed}",
+        )
+
+    def _build(self, cfg: TrainConfig, device) -> None:
+        budget, t_limit = cfg.budget, cfg.env.t_limit
+        # -- components --------------------------------------------------------------------
+        self.base_env = make_env(cfg, budget.num_envs, cfg.seed, device)
+        self.algo = algo = get_algorithm(cfg.algo.name)(cfg.algo, self.base_env)
+        env = with_transforms(self.base_env, algo)
+        self.eval_seed = cfg.seed + EVAL_SEED_OFFSET
+        self.eval_env = with_transforms(
+            make_env(cfg, budget.eval_episodes, self.eval_seed, device), algo
+        )
+        self.actor, self.exploration, policy = make_policy(algo, device)
+        # -- collector: every batch is num_envs fresh, whole episodes ----------------------
+        self.frames_per_batch = budget.num_envs * t_limit
+        self.n_batches = math.ceil(budget.total_frames / self.frames_per_batch)
+        # -- replay buffer: capacity and batch counted in episodes (SPEC §3) ----------------
+        self.buffer = make_replay_buffer(cfg, algo, device) if algo.learns else None
+        # -- loss, target network, optimizer -----------------------------------------------
+        self.loss_module, self.target_updater, self.optimizer = make_learner(
+            cfg, algo, self.actor, device
+        )
+        # -- logger ------------------------------------------------------------------------
+        self.logger = make_logger(cfg, self.run.path)
+        # -- resume ------------------------------------------------------------------------
+        self.state = {
+            "batches": 0, "frames": 0, "episodes": 0, "updates": 0, "wall_time_s": 0.0,
+            "update_credit": 0.0, "eval_rows": [], "train_rows": [], "next_eval": 0,
+        }  # fmt: skip
+        checkpoint = self.resumed = self.run.load_checkpoint()
+        if checkpoint is not None:
+            self.state = checkpoint["counters"]
+            if algo.learns:
+                self.loss_module.load_state_dict(checkpoint["loss"])
+                self.optimizer.load_state_dict(checkpoint["optimizer"])
+                self.target_updater.counter = checkpoint.get("target_counter", 0)
+            buffer_restore(self.buffer, checkpoint["buffer"])
+            print(f"[resume] {self.run.path} from frame {self.state['frames']}")
+        self.remaining = self.n_batches - self.state["batches"]
+        self.collector = make_collector(env, policy, self.frames_per_batch, self.remaining, device)
+        # Restore the generators after building everything: construction may draw from them.
+        if checkpoint is not None:
+            torch.set_rng_state(checkpoint["rng"]["torch"])
+            self.base_env._generator.set_state(checkpoint["rng"]["env"])
+        self.batches = iter(self.collector) if self.remaining > 0 else iter(())
+        checkpoint_every = budget.checkpoint_every or budget.eval_every
+        self.next_checkpoint = self.state["frames"] + checkpoint_every
+        if not self.state["eval_rows"]:
+            self._evaluate()
+
+    # -- one batch: collect, (updates by the caller), record ---------------------------------
+    def collect(self) -> None:
+        """Collect the next batch of episodes into the replay buffer."""
+        with self.rng():
+            self.batch_start = time.perf_counter()
+            self.epsilon = epsilon_at(self.state["frames"], self.cfg)
+            if self.exploration is not None:
+                self.exploration.eps.fill_(self.epsilon)
+            episodes = replay_episodes(next(self.batches), self.algo)
+            self.collect_time = time.perf_counter() - self.batch_start
+            self.state["batches"] += 1
+            self.state["frames"] += self.frames_per_batch
+            self.state["episodes"] += self.cfg.budget.num_envs
+            if self.algo.learns:
+                self.buffer.extend(episodes)
+
+    def updates_due(self) -> int:
+        """Gradient updates this batch earns (updates_per_episode, credit carried over)."""
+        if not self.algo.learns or self.state["frames"] < self.cfg.budget.learning_starts:
+            return 0
+        self.state["update_credit"] += self.cfg.budget.num_envs * self.cfg.algo.updates_per_episode
+        due = math.floor(self.state["update_credit"])
+        self.state["update_credit"] -= due
+        return due
+
+    def update(self) -> float:
+        """One gradient update of this cell alone (`train`); its loss."""
+        with self.rng():
+            try:
+                loss = update(self.algo, self.buffer, self.loss_module, self.optimizer, self.cfg)
+            except DivergenceError as error:
+                raise self.fail(error) from error
+            self.target_updater.step()
+        self.state["updates"] += 1
+        return loss
+
+    def sample(self) -> Batch:
+        """One batch from this cell's buffer, as plain tensors (`train_seeds`)."""
+        with self.rng():
+            return batch_tensors(sample_batch(self.algo, self.buffer, self.cfg), self.algo)
+
+    def record(self, losses: Sequence[float], update_time: float, guard: PreemptionGuard) -> None:
+        """Log the batch, evaluate and checkpoint when due (always once `guard` has a signal:
+        checked after the evaluation, which a signal may interrupt)."""
+        with self.rng():
+            state, elapsed = self.state, self.collect_time + update_time
+            state["wall_time_s"] += elapsed
+            row = {
+                "frames": state["frames"],
+                "updates": state["updates"],
+                "loss": sum(losses) / len(losses) if losses else float("nan"),
+                "epsilon": self.epsilon,
+                "frames_per_s": self.frames_per_batch / max(self.collect_time, 1e-9),
+                "updates_per_s": len(losses) / max(update_time, 1e-9),
+            }
+            state["train_rows"].append(row)
+            self.logger.log(
+                {k: v for k, v in row.items() if k != "frames"},
+                step=state["frames"],
+                prefix="train",
+            )
+            last = state["batches"] == self.n_batches
+            if state["frames"] >= state["next_eval"] or last:
+                self._evaluate()
+                found = state["eval_rows"][-1]["targets_found"]
+                self.bar.set_postfix(eps=f"{self.epsilon:.2f}", found=f"{found:.1f}")
+            if state["frames"] >= self.next_checkpoint or last or guard.requested:
+                self._save_checkpoint()
+                self.checkpointed_at = state["frames"]
+                self.next_checkpoint = state["frames"] + (
+                    self.cfg.budget.checkpoint_every or self.cfg.budget.eval_every
+                )
+            self.bar.update(self.frames_per_batch)
+
+    def checkpoint_now(self) -> None:
+        """Checkpoint at this batch boundary unless `record` just did (a signal arrived
+        while other seeds were recorded: every seed stops at the same frame)."""
+        if getattr(self, "checkpointed_at", None) != self.state["frames"]:
+            with self.rng():
+                self._save_checkpoint()
+            self.checkpointed_at = self.state["frames"]
+
+    def _evaluate(self) -> None:
+        state = self.state
+        metrics = evaluate(self.actor, self.eval_env, self.eval_seed, self.cfg.env.t_limit)
+        row = {k: state[k] for k in ("frames", "episodes", "updates")}
+        row["wall_time_s"] = round(state["wall_time_s"], 3)
+        state["eval_rows"].append({**row, **metrics})
+        state["next_eval"] = state["frames"] + self.cfg.budget.eval_every
+        self.logger.log(metrics, step=state["frames"], prefix="eval")
+        # The best policy so far (the summary's "best" row, first of equals), for the
+        # absolute metric of Gorsane et al.: re-evaluated later on 10x the episodes.
+        best_key = [metrics["targets_found"], metrics["episode_reward"]]
+        if self.algo.learns and (state.get("best_key") is None or best_key > state["best_key"]):
+            state["best_key"] = best_key
+            self.run.save_best_policy(
+                {"frames": state["frames"], "loss": self.loss_module.state_dict()}
+            )
+
+    def _save_checkpoint(self) -> None:
+        learns = self.algo.learns
+        self.run.save_checkpoint(
+            {
+                "counters": self.state,
+                "loss": self.loss_module.state_dict() if learns else None,
+                "optimizer": self.optimizer.state_dict() if learns else None,
+                "target_counter": getattr(self.target_updater, "counter", 0),
+                "buffer": buffer_snapshot(self.buffer),
+                "rng": {
+                    "torch": torch.get_rng_state(),
+                    "env": self.base_env._generator.get_state(),
+                },
+            }
+        )
+        write_csv(self.run.eval_csv, EVAL_COLUMNS, self.state["eval_rows"])
+        write_csv(self.run.train_csv, TRAIN_COLUMNS, self.state["train_rows"])
+
+    # -- the end ---------------------------------------------------------------------------
+    def close(self) -> None:
+        self.bar.close()
+        self.collector.shutdown()
+
+    def finish(self) -> dict[str, Any]:
+        """Close, write the summary (and the logger's video); return the summary."""
+        self.close()
+        with self.rng():
+            if self.resumed is None and self.remaining <= 0:
+                self._save_checkpoint()
+            if self.logger.wants_video:  # the final policy's first evaluation episode
+                cfg = self.cfg
+                label = f"{cfg.algo.name}, {cfg.env.name}, n={cfg.env.n_uavs}, seed {cfg.seed}"
+                frames = evaluation_video(
+                    self.actor, self.eval_env, self.eval_seed, cfg.env.t_limit, label
+                )
+                self.logger.log_video(frames, step=self.state["frames"])
+        summary = make_summary(self.cfg, self.state, self.device, self.fingerprint)
+        self.run.write_summary(summary)
+        self.logger.finish()
+        return summary
+
+    def fail(self, error: Exception) -> DivergenceError:
+        """Mark the run failed (summary.json status "failed", with the reason); return the
+        error to raise. The summary keeps every key a finished one has (metrics of the last
+        evaluation); the last checkpoint stays as it was, before the divergence."""
+        state = self.state
+        reason = f"{error} at update {state['updates'] + 1} (frame {state['frames']})"
+        write_csv(self.run.eval_csv, EVAL_COLUMNS, state["eval_rows"])
+        write_csv(self.run.train_csv, TRAIN_COLUMNS, state["train_rows"])
+        summary = make_summary(self.cfg, state, self.device, self.fingerprint)
+        self.run.write_summary({**summary, "status": "failed", "reason": reason})
+        self.close()
+        return DivergenceError(f"run {self.run.path} diverged: {reason}")
+
+
+def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> dict[str, Any]:
+    rows = state["eval_rows"]
+    final = {k: rows[-1][k] for k in METRICS}
+    best_row = max(rows, key=lambda r: (r["targets_found"], r["episode_reward"]))
+    return {
+        "status": "finished",
+        "fingerprint": cell_fingerprint,
+        "scenario": cfg.env.name,
+        "algo": cfg.algo.name,
+        "n_uavs": cfg.env.n_uavs,
+        "seed": cfg.seed,
+        "budget": cfg.budget.name,
+        "frames": state["frames"],
+        "episodes": state["episodes"],
+        "updates": state["updates"],
+        "wall_time_s": round(state["wall_time_s"], 3),
+        "device": str(device),
+        "final": final,
+        "best": {k: best_row[k] for k in METRICS},
+        "versions": versions(),
+    }

@@ -1,0 +1,147 @@
+"""Seeds side by side (`algos.trainer.train_seeds`): the same runs as single runs, no
+cross-talk between seeds, resumable, and the vmapped update equals the loss modules'."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import signal
+from pathlib import Path
+
+import pytest
+import torch
+
+import algos.cell as cell_module
+import algos.trainer as trainer
+from algos.losses import batch_tensors
+from algos.preemption import Preempted
+from algos.registry import LEARNERS, get_algorithm
+from algos.stacked import StackedUpdate, gru_sequence
+from tests.conftest import compose_config
+
+# smoke budget: 4 batches of 8 episodes, learning from the first; 2 updates per episode
+# gives 16 updates per batch and 64 in all, of which the first 48 (3 batches) are compared
+SMOKE = ["budget=smoke", "algo.updates_per_episode=2", "algo.batch_episodes=4"]
+COMPARED_BATCHES = 3
+
+
+def read_csv(path: Path) -> list[dict[str, str]]:
+    with path.open() as handle:
+        return list(csv.DictReader(handle))
+
+
+def single_and_stacked(algo: str, tmp_path: Path, seeds=(0, 1), extra=()):
+    overrides = [f"algo={algo}", *SMOKE, *extra]
+    singles = {s: tmp_path / "single" / f"seed{s}" for s in seeds}
+    for seed, path in singles.items():
+        trainer.train(compose_config(*overrides, f"seed={seed}"), path)
+    stacked = {s: tmp_path / "stacked" / f"seed{s}" for s in seeds}
+    trainer.train_seeds(compose_config(*overrides), stacked)
+    return singles, stacked
+
+
+@pytest.mark.parametrize("algo", ["dqn", "dueling_dqn", "qmix", "podqn"])
+def test_each_seed_of_a_stacked_run_matches_its_single_run(algo, tmp_path):
+    singles, stacked = single_and_stacked(algo, tmp_path)
+    for seed in singles:
+        one, many = singles[seed], stacked[seed]
+        assert (one / "config.yaml").read_text() == (many / "config.yaml").read_text()
+        rows_one, rows_many = read_csv(one / "train.csv"), read_csv(many / "train.csv")
+        assert [r["updates"] for r in rows_one] == [r["updates"] for r in rows_many]
+        assert int(rows_one[COMPARED_BATCHES - 1]["updates"]) == 48
+        for a, b in zip(rows_one[:COMPARED_BATCHES], rows_many[:COMPARED_BATCHES], strict=True):
+            assert math.isclose(float(a["loss"]), float(b["loss"]), rel_tol=1e-4), (seed, a, b)
+        summary_one = json.loads((one / "summary.json").read_text())
+        summary_many = json.loads((many / "summary.json").read_text())
+        assert summary_one.keys() == summary_many.keys()
+        assert summary_one["fingerprint"] == summary_many["fingerprint"]
+        assert summary_one["seed"] == summary_many["seed"] == seed
+        assert {p.name for p in one.iterdir()} == {p.name for p in many.iterdir()}
+    # and the two seeds are not copies of each other
+    losses = [read_csv(stacked[s] / "train.csv")[0]["loss"] for s in stacked]
+    assert losses[0] != losses[1]
+
+
+def test_a_seed_trains_the_same_beside_any_other_seed(tmp_path):
+    """No cross-talk: seed 0's numbers do not depend on which seed shares its stack."""
+    overrides = ["algo=podqn", *SMOKE]
+    runs = {}
+    for partner in (1, 7):
+        paths = {0: tmp_path / f"with{partner}" / "seed0", partner: tmp_path / f"p{partner}"}
+        trainer.train_seeds(compose_config(*overrides), paths)
+        runs[partner] = read_csv(paths[0] / "train.csv")
+    assert [r["loss"] for r in runs[1]] == [r["loss"] for r in runs[7]]
+
+
+def test_a_stacked_run_interrupted_by_a_signal_resumes_to_the_uninterrupted_one(
+    tmp_path, monkeypatch
+):
+    overrides = ["algo=dqn", *SMOKE, "budget.eval_every=400", "budget.checkpoint_every=800"]
+    paths = {s: tmp_path / "reference" / f"seed{s}" for s in (0, 1)}
+    reference = trainer.train_seeds(compose_config(*overrides), paths)
+    real_evaluate = cell_module.evaluate
+    calls = {"n": 0}
+
+    def signal_in_the_second_seeds_evaluation(*args, **kwargs):
+        calls["n"] += 1
+        # seeds 0 and 1 evaluate at frames 0, 400, 800, 1200: the signal lands in seed 1's
+        # evaluation at 1200, after seed 0 has recorded that batch without a checkpoint
+        if calls["n"] == 8:
+            os.kill(os.getpid(), signal.SIGUSR2)
+        return real_evaluate(*args, **kwargs)
+
+    monkeypatch.setattr(cell_module, "evaluate", signal_in_the_second_seeds_evaluation)
+    resumed_paths = {s: tmp_path / "resumed" / f"seed{s}" for s in (0, 1)}
+    with pytest.raises(Preempted):
+        trainer.train_seeds(compose_config(*overrides), resumed_paths)
+    monkeypatch.setattr(cell_module, "evaluate", real_evaluate)
+    frames = {s: read_csv(p / "eval.csv")[-1]["frames"] for s, p in resumed_paths.items()}
+    assert len(set(frames.values())) == 1, frames  # both seeds stopped at the same frame
+    resumed = trainer.train_seeds(compose_config(*overrides), resumed_paths)
+    for seed in (0, 1):
+        assert resumed[seed]["final"] == reference[seed]["final"]
+        assert resumed[seed]["updates"] == reference[seed]["updates"]
+
+
+def test_stacked_seeds_that_diverge_are_marked_failed_and_named(tmp_path):
+    paths = {s: tmp_path / f"seed{s}" for s in (0, 1)}
+    with pytest.raises(trainer.DivergenceError) as info:
+        trainer.train_seeds(compose_config("algo=podqn", *SMOKE, "algo.lr=1e30"), paths)
+    for path in paths.values():
+        assert str(path) in str(info.value)
+        summary = json.loads((path / "summary.json").read_text())
+        assert summary["status"] == "failed" and "non-finite" in summary["reason"]
+
+
+def test_gru_sequence_equals_nn_gru():
+    torch.manual_seed(0)
+    gru = torch.nn.GRU(5, 7, batch_first=True)
+    x = torch.randn(4, 9, 5)
+    torch.testing.assert_close(gru_sequence(x, gru), gru(x)[0])
+
+
+@pytest.mark.parametrize("algo", LEARNERS)
+def test_the_vmapped_loss_of_each_seed_equals_its_loss_module(algo):
+    cfg = compose_config(f"algo={algo}", "budget=smoke", "algo.batch_episodes=4")
+    parts = []
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        env = trainer.make_env(cfg, 8, seed, "cpu")
+        spec = get_algorithm(algo)(cfg.algo, env)
+        actor, _, policy = trainer.make_policy(spec, "cpu")
+        buffer = trainer.make_replay_buffer(cfg, spec, "cpu")
+        loss, updater, optimizer = trainer.make_learner(cfg, spec, actor, "cpu")
+        collector = trainer.make_collector(
+            trainer.with_transforms(env, spec), policy, 8 * cfg.env.t_limit, 1, "cpu"
+        )
+        buffer.extend(trainer.replay_episodes(next(iter(collector)), spec))
+        collector.shutdown()
+        parts.append((spec, buffer, loss, updater, optimizer))
+    stack = StackedUpdate(parts[0][0], cfg, *[[p[i] for p in parts] for i in (2, 4, 3)])
+    samples = [trainer.sample_batch(p[0], p[1], cfg) for p in parts]
+    expected = torch.stack([p[2](sample)["loss"] for p, sample in zip(parts, samples, strict=True)])
+    tensors = [batch_tensors(sample, parts[0][0]) for sample in samples]
+    batch = {k: torch.stack([t[k] for t in tensors]) for k in tensors[0]}
+    torch.testing.assert_close(stack.vmapped_losses(stack.params, stack.targets, batch), expected)
