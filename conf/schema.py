@@ -106,8 +106,8 @@ class TrainConfig:
     overwrite: bool = False
     """Replace a run folder recorded with another config: the old one is moved aside, not deleted."""
     seeds: list[int] = field(default_factory=list)
-    """Train these seeds one after another in this job, each in its own seed<s> folder beside
-    the job's (as single runs would write them); empty: just `seed`. Tuning studies use it."""
+    """Train these seeds side by side in this job (one vmapped update), each in its own
+    seed<s> folder beside the job's, as single runs would write them; empty: just `seed`."""
 
     RULES: ClassVar[dict[str, Rule]] = {
         "seed": nonnegative_int(),
