@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import csv
+import re
 import shutil
 import subprocess
 import sys
@@ -141,6 +142,11 @@ def edited_copy(run: Path, tmp_path: Path, old: str, new: str, drop=()) -> Path:
     return copy
 
 
+def recorded_line(run: Path, key: str) -> str:
+    """The `  <key>: <value>` line of the run's config.yaml (its algo section's)."""
+    return re.search(rf"\n  ({key}: \S+)\n", (run / "config.yaml").read_text()).group(1)
+
+
 def bad_inputs(run: Path, tmp_path: Path):
     """(argv, words the error names) for each bad input of the issue."""
     sweep = tmp_path / "sweep"
@@ -149,9 +155,10 @@ def bad_inputs(run: Path, tmp_path: Path):
     shutil.copytree(run, no_checkpoint)
     (no_checkpoint / "checkpoint.pt").unlink()
     n4 = edited_copy(run, tmp_path / "n4", "n_uavs: 3", "n_uavs: 4", drop=["summary.json"])
-    lr = edited_copy(run, tmp_path / "lr", "lr: 0.0001", "lr: 0.001")
+    lr_line, gamma_line = (recorded_line(run, key) for key in ("lr", "gamma"))
+    lr = edited_copy(run, tmp_path / "lr", lr_line, "lr: 0.5")  # another value
     algo = edited_copy(run, tmp_path / "algo", "name: dqn", "name: dqn_plus")
-    key = edited_copy(run, tmp_path / "key", "gamma: 0.99", "gamma: 0.99\n  gama: 0.9")
+    key = edited_copy(run, tmp_path / "key", gamma_line, f"{gamma_line}\n  gama: 0.9")
     return [
         ([str(tmp_path / "nowhere")], ["no run folder", "nowhere"]),
         ([str(sweep)], ["has no config.yaml", "not a run folder", "seed0"]),

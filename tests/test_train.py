@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
@@ -58,13 +59,15 @@ def test_smoke_budget_runs_end_to_end_and_writes_outputs(algo, n_uavs, tmp_path)
 
 
 def test_podqn_beats_random_on_three_uavs(tmp_path):
-    """A fixed-seed PODQN run on 500 episodes finds clearly more targets than random."""
+    """A fixed-seed PODQN run on 500 episodes finds clearly more targets than random
+    (tuned defaults at 2 instead of 8 updates per episode, to keep the test short)."""
     budget = [
         "budget.total_frames=25600", "budget.num_envs=16", "budget.eval_every=25600",
         "budget.eps_anneal_frames=12800", "budget.learning_starts=1600",
         "seed=0",
     ]  # fmt: skip
-    podqn = trainer.train(compose_config("algo=podqn", *budget), tmp_path / "podqn")
+    podqn_config = compose_config("algo=podqn", "algo.updates_per_episode=2", *budget)
+    podqn = trainer.train(podqn_config, tmp_path / "podqn")
     random = trainer.train(compose_config("algo=random", *budget), tmp_path / "random")
     assert random["final"]["targets_found"] < 9  # spec: ~7.2 for 3 UAVs
     assert podqn["final"]["targets_found"] >= random["final"]["targets_found"] + 4
@@ -179,7 +182,9 @@ def test_optional_loggers_work_offline(logger, tmp_path, monkeypatch):
 def test_structured_config_types_survive_composition():
     cfg = compose_config("env.n_uavs=4", "algo=podqn")
     assert cfg.env.n_uavs == 4 and isinstance(cfg.env.n_uavs, int)
-    assert cfg.algo.target_update == "soft" and cfg.algo.tau == pytest.approx(0.05)
+    tuned = yaml.safe_load((ROOT / "conf" / "algo" / "podqn.yaml").read_text())
+    assert cfg.algo.target_update == tuned["target_update"] and cfg.algo.tau == tuned["tau"]
+    assert isinstance(cfg.algo.batch_episodes, int) and isinstance(cfg.algo.lr, float)
     assert type(cfg.env).__name__ == "EnvConfig"
     raw = compose_config(typed=False)
     with pytest.raises((ValidationError, ConfigKeyError)):
@@ -198,7 +203,9 @@ def test_a_finished_folder_refuses_another_config_naming_the_keys(tmp_path):
         trainer.train(compose_config("algo=podqn", "budget=smoke"), tmp_path)
     assert "algo.name: recorded dqn, requested podqn" in str(changed_algo.value)
     # Presentation knobs are not part of a run's identity: this one still skips.
-    again = trainer.train(compose_config("algo=dqn", "budget=smoke", "threads=1"), tmp_path)
+    again = trainer.train(
+        compose_config("algo=dqn", "budget=smoke", "algo.lr=1e-4", "threads=1"), tmp_path
+    )
     assert again["status"] == "finished"
 
 

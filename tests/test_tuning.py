@@ -36,6 +36,15 @@ def test_hparams_paper_leaves_non_learners_alone(name):
     )
 
 
+@pytest.mark.parametrize("name", LEARNERS)
+def test_each_learners_defaults_are_its_committed_studys_best_values(name):
+    """conf/algo/<name>.yaml holds results/tuning/<name>_best.yaml's values (SPEC §7)."""
+    best = yaml.safe_load((tune.ROOT / "results" / "tuning" / f"{name}_best.yaml").read_text())
+    algo = compose_config(f"algo={name}").algo
+    assert best["algo"] == name and best["trials_complete"] == 16
+    assert {key: getattr(algo, key) for key in best["values"]} == best["values"]
+
+
 def test_an_explicit_override_beats_hparams_paper():
     assert compose_config("algo=dqn", "hparams=paper", "algo.lr=0.003").algo.lr == 0.003
 
