@@ -159,8 +159,9 @@ class Cell:
             torch.set_rng_state(checkpoint["rng"]["torch"])
             self.base_env._generator.set_state(checkpoint["rng"]["env"])
         self.batches = iter(self.collector) if self.remaining > 0 else iter(())
-        checkpoint_every = budget.checkpoint_every or budget.eval_every
-        self.next_checkpoint = self.state["frames"] + checkpoint_every
+        self.checkpoint_every = budget.checkpoint_every or budget.eval_every
+        self.next_checkpoint = self.state["frames"] + self.checkpoint_every
+        self.checkpointed_at = None  # the frame of the last checkpoint this process wrote
         if not self.state["eval_rows"]:
             self._evaluate()
 
@@ -168,12 +169,12 @@ class Cell:
     def collect(self) -> None:
         """Collect the next batch of episodes into the replay buffer."""
         with self.rng():
-            self.batch_start = time.perf_counter()
+            start = time.perf_counter()
             self.epsilon = epsilon_at(self.state["frames"], self.cfg)
             if self.exploration is not None:
                 self.exploration.eps.fill_(self.epsilon)
             episodes = replay_episodes(next(self.batches), self.algo)
-            self.collect_time = time.perf_counter() - self.batch_start
+            self.collect_time = time.perf_counter() - start
             self.state["batches"] += 1
             self.state["frames"] += self.frames_per_batch
             self.state["episodes"] += self.cfg.budget.num_envs
@@ -233,15 +234,13 @@ class Cell:
             if state["frames"] >= self.next_checkpoint or last or guard.requested:
                 self._save_checkpoint()
                 self.checkpointed_at = state["frames"]
-                self.next_checkpoint = state["frames"] + (
-                    self.cfg.budget.checkpoint_every or self.cfg.budget.eval_every
-                )
+                self.next_checkpoint = state["frames"] + self.checkpoint_every
             self.bar.update(self.frames_per_batch)
 
     def checkpoint_now(self) -> None:
         """Checkpoint at this batch boundary unless `record` just did (a signal arrived
         while other seeds were recorded: every seed stops at the same frame)."""
-        if getattr(self, "checkpointed_at", None) != self.state["frames"]:
+        if self.checkpointed_at != self.state["frames"]:
             with self.rng():
                 self._save_checkpoint()
             self.checkpointed_at = self.state["frames"]

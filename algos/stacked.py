@@ -24,6 +24,7 @@ rule, and the divergence check.
 from __future__ import annotations
 
 import copy
+import math
 from collections.abc import Sequence
 
 import torch
@@ -232,7 +233,11 @@ class StackedUpdate:
         norms = per_tensor.norm(dim=1)  # [S]
         coefficient = (self.config.grad_clip / (norms + 1e-6)).clamp(max=1.0)
         values = torch.stack([losses.detach(), norms]).tolist()  # one host transfer
-        bad = [s for s in range(self.seeds) if not all(map(_finite, (values[0][s], values[1][s])))]
+        bad = [
+            s
+            for s in range(self.seeds)
+            if not all(map(math.isfinite, (values[0][s], values[1][s])))
+        ]
         if bad:
             raise SeedsDiverged(bad, values[0], values[1])
         for grad in grads:
@@ -252,7 +257,3 @@ class StackedUpdate:
             self.counter = 0
         else:
             self.counter += 1
-
-
-def _finite(value: float) -> bool:
-    return value == value and abs(value) != float("inf")
