@@ -6,10 +6,11 @@ STAMP  := $(VENV)/.installed
 BUDGET ?= default
 SEEDS  ?= 0,1,2
 JOBS   ?= 2
-# The grid comes from the algorithm registry (every learner and reference policy).
-ALGOS  ?= $(shell $(PY) -m algos.registry all)
+# The grid comes from the algorithm registry (every learner and reference policy), the
+# slowest cells first (reports keep table order whatever the launch order).
+ALGOS  ?= $(shell $(PY) -m algos.registry grid)
 SCENARIOS ?= search,paper,unknown
-UAVS   ?= 3,4,5
+UAVS   ?= 5,4,3
 OUT    ?= runs
 comma  := ,
 space  := $(subst ,, )

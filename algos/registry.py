@@ -43,7 +43,14 @@ def base_name(label: str) -> str:
 
 
 if __name__ == "__main__":
-    # `python -m algos.registry [all|learners|references]`: a comma-separated grid for make.
+    # `python -m algos.registry [all|grid|learners|references]`: a comma-separated list for
+    # make. `grid` is `all` in launch order: learners from the end of the table (the
+    # recurrent ones, the slowest cells) first, so the joblib pool's last jobs are short.
     which = sys.argv[1] if len(sys.argv) > 1 else "all"
-    names = {"all": tuple(ALGORITHMS), "learners": LEARNERS, "references": REFERENCES}[which]
+    names = {
+        "all": tuple(ALGORITHMS),
+        "grid": (*reversed(LEARNERS), *(name for name in ALGORITHMS if name not in LEARNERS)),
+        "learners": LEARNERS,
+        "references": REFERENCES,
+    }[which]
     print(",".join(names))
