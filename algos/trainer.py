@@ -22,35 +22,13 @@ from typing import Any
 import torch
 
 from algos.cell import Cell
-from algos.components import (  # re-exported: the benchmarks build runs from these
-    EVAL_SEED_OFFSET,
-    DivergenceError,
-    buffer_restore,
-    buffer_snapshot,
-    epsilon_at,
-    first_episodes,
-    make_collector,
-    make_env,
-    make_learner,
-    make_policy,
-    make_replay_buffer,
-    replay_episodes,
-    resolve_device,
-    sample_batch,
-    update,
-    with_transforms,
-)
+from algos.components import DivergenceError
 from algos.losses import Batch
 from algos.preemption import PreemptionGuard
 from algos.stacked import SeedsDiverged, StackedUpdate
 from conf.schema import TrainConfig
 
-__all__ = [
-    "EVAL_SEED_OFFSET", "Cell", "DivergenceError", "buffer_restore", "buffer_snapshot",
-    "epsilon_at", "first_episodes", "make_collector", "make_env", "make_learner",
-    "make_policy", "make_replay_buffer", "replay_episodes", "resolve_device",
-    "sample_batch", "train", "train_seeds", "update", "with_transforms",
-]  # fmt: skip
+__all__ = ["train", "train_seeds"]
 
 
 def train(cfg: TrainConfig, run_path) -> dict[str, Any]:

@@ -62,7 +62,7 @@ def measure(
     evaluation exactly (tested): the policy is the one that was evaluated."""
     import torch
 
-    from algos import trainer
+    from algos import components
     from algos.evaluation import evaluate
     from algos.registry import get_algorithm
 
@@ -71,14 +71,14 @@ def measure(
     device = torch.device("cpu")
     torch.manual_seed(cfg.seed)  # network initialisation: overwritten by the checkpoint
     seed = cfg.seed + seed_offset
-    env = trainer.make_env(cfg, episodes_factor * cfg.budget.eval_episodes, seed, device)
+    env = components.make_env(cfg, episodes_factor * cfg.budget.eval_episodes, seed, device)
     algo = get_algorithm(cfg.algo.name)(cfg.algo, env)
-    actor, _, _ = trainer.make_policy(algo, device)
+    actor, _, _ = components.make_policy(algo, device)
     if algo.learns:
         # The trainer checkpoints the loss module, whose parameters are the actor's.
-        loss_module, _, _ = trainer.make_learner(cfg, algo, actor, device)
+        loss_module, _, _ = components.make_learner(cfg, algo, actor, device)
         loss_module.load_state_dict(checkpoint["loss"])
-    metrics = evaluate(actor, trainer.with_transforms(env, algo), seed, cfg.env.t_limit)
+    metrics = evaluate(actor, components.with_transforms(env, algo), seed, cfg.env.t_limit)
     return {m: float(metrics[m]) for m in METRICS}
 
 

@@ -19,9 +19,9 @@ from pathlib import Path
 import torch
 
 from algos import AlgoConfig, get_algorithm
+from algos.components import with_transforms
 from algos.evaluation import evaluate
 from algos.run_folder import write_csv
-from algos.trainer import with_transforms
 from benchmarks import text_table
 from envs import EnvConfig, UAVSearchEnv
 

@@ -14,12 +14,12 @@ replay_episodes), so what is timed is what `train()` runs:
   the trainer's `collect_time`: the collector's next batch plus cutting it to the
   replay keys. Every batch goes into the replay buffer;
 - updates: on that filled buffer, 3 warm-up then `--updates` timed calls of
-  `trainer.update` (sample, loss, backward, clip, Adam step), each followed by the
+  `components.update` (sample, loss, backward, clip, Adam step), each followed by the
   target updater's step, as in the training loop;
 - the reference (`benchmarks.update_reference`): the same update in plain PyTorch on
   copies of the learner's own modules and weights, sampling from the buffer's data
   pre-built as tensors. Both include sampling, so `real/ref` compares whole updates;
-  the sampling alone is timed too (`trainer.sample_batch` vs the reference's index),
+  the sampling alone is timed too (`components.sample_batch` vs the reference's index),
   and `compute real/ref` compares the updates without it. Real and reference calls
   alternate, so a change of machine load hits both alike;
 - FLOPs: `gflop_per_update` counts the reference update's floating-point operations
@@ -66,7 +66,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from torch.utils.flop_counter import FlopCounterMode
 
-from algos import trainer
+from algos import components
 from algos.losses import batch_tensors
 from algos.registry import ALGORITHMS, get_algorithm
 from algos.run_folder import write_csv
@@ -166,19 +166,19 @@ def measure_updates(
     )
 
     def real() -> None:
-        trainer.update(algo, buffer, loss_module, optimizer, cfg)
+        components.update(algo, buffer, loss_module, optimizer, cfg)
         target_updater.step()
 
     def stacked() -> None:
         samples = [
-            batch_tensors(trainer.sample_batch(algo, buffer, cfg), algo) for _ in range(seeds)
+            batch_tensors(components.sample_batch(algo, buffer, cfg), algo) for _ in range(seeds)
         ]
         stack.step({key: torch.stack([s[key] for s in samples]) for key in samples[0]})
 
     calls = {  # in this order, round after round
         "real": real,
         "reference": lambda: reference.step(replay.sample()),
-        "sample": lambda: trainer.sample_batch(algo, buffer, cfg),
+        "sample": lambda: components.sample_batch(algo, buffer, cfg),
         "ref_sample": replay.sample,
         "stacked": stacked,
     }
@@ -248,29 +248,29 @@ def measure_cell(
         *learner_overrides,
     )
     cfg.validate()
-    device = trainer.resolve_device(cfg.device)
+    device = components.resolve_device(cfg.device)
     budget, t_limit = cfg.budget, cfg.env.t_limit
     torch.manual_seed(cfg.seed)
 
-    base_env = trainer.make_env(cfg, budget.num_envs, cfg.seed, device)
+    base_env = components.make_env(cfg, budget.num_envs, cfg.seed, device)
     algo = get_algorithm(cfg.algo.name)(cfg.algo, base_env)
-    env = trainer.with_transforms(base_env, algo)
-    actor, exploration, policy = trainer.make_policy(algo, device)
+    env = components.with_transforms(base_env, algo)
+    actor, exploration, policy = components.make_policy(algo, device)
     frames_per_batch = budget.num_envs * t_limit
-    buffer = trainer.make_replay_buffer(cfg, algo, device) if algo.learns else None
-    loss_module, target_updater, optimizer = trainer.make_learner(cfg, algo, actor, device)
-    collector = trainer.make_collector(
+    buffer = components.make_replay_buffer(cfg, algo, device) if algo.learns else None
+    loss_module, target_updater, optimizer = components.make_learner(cfg, algo, actor, device)
+    collector = components.make_collector(
         env, policy, frames_per_batch, WARMUP_BATCHES + n_batches, device
     )
     if exploration is not None:
-        exploration.eps.fill_(trainer.epsilon_at(0, cfg))
+        exploration.eps.fill_(components.epsilon_at(0, cfg))
 
     # -- collection ----------------------------------------------------------------------
     batches = iter(collector)
     batch_times = []
     for index in range(WARMUP_BATCHES + n_batches):
         start = time.perf_counter()
-        episodes = trainer.replay_episodes(next(batches), algo)
+        episodes = components.replay_episodes(next(batches), algo)
         elapsed = time.perf_counter() - start
         if index >= WARMUP_BATCHES:
             batch_times.append(elapsed)

@@ -134,7 +134,7 @@ class ReferenceUpdate:
         )
 
     def step(self, batch: Batch) -> torch.Tensor:
-        """loss, backward, clip, Adam step, target update: what `trainer.update` does."""
+        """loss, backward, clip, Adam step, target update: what `components.update` does."""
         loss = self.loss(batch)
         self.optimizer.zero_grad(set_to_none=True)
         loss.backward()

@@ -17,7 +17,7 @@ from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 from envs.uav_search import EPISODE_METRICS  # the env's own metric list (torchrl-version free)
 
-EVAL_SEED_OFFSET = 1_000_003  # algos.trainer.EVAL_SEED_OFFSET
+EVAL_SEED_OFFSET = 1_000_003  # algos.components.EVAL_SEED_OFFSET
 EVAL_EPISODES = 20  # every budget of conf/budget evaluates on 20 episodes
 
 

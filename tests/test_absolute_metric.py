@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 
-from algos import trainer
+from algos import components, trainer
 from benchmarks import absolute_metric, marl_eval
 from benchmarks.report import build_report
 from tests.conftest import compose_config
@@ -33,7 +33,7 @@ def test_the_saved_policy_reproduces_the_best_evaluation(sweep: Path, algo: str)
     one policy is its best). (Not for `random`: its actions are a fresh sample each time.)"""
     run_dir = sweep / "paper" / algo / "n3" / "seed0"
     assert (run_dir / "best_policy.pt").is_file() == (algo == "dqn")
-    again = absolute_metric.measure(run_dir, 1, trainer.EVAL_SEED_OFFSET)
+    again = absolute_metric.measure(run_dir, 1, components.EVAL_SEED_OFFSET)
     best = json.loads((run_dir / "summary.json").read_text())["best"]
     assert again == pytest.approx(best, abs=0)
 

@@ -11,9 +11,9 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import HardUpdate, SoftUpdate
 
 from algos import ALGORITHMS, get_algorithm
+from algos.components import first_episodes, with_transforms
 from algos.losses import RecurrentTDLoss
 from algos.networks import Conv1dFeatures, DuelingHead
-from algos.trainer import first_episodes, with_transforms
 from envs import UAVSearchEnv
 
 ACTION_VALUE = ("agents", "action_value")

@@ -21,8 +21,8 @@ from tensordict.nn import TensorDictModule
 from torchrl.envs import Compose, TransformedEnv
 
 from algos import run_folder
+from algos.components import EVAL_SEED_OFFSET
 from algos.evaluation import evaluate as our_evaluate
-from algos.trainer import EVAL_SEED_OFFSET
 from benchmarks.sweep_runs import FinishedRun, RunKey, load_run
 from benchmarl_task import evaluation, outputs
 from benchmarl_task.scenarios import env_config, scenario_names

@@ -15,8 +15,8 @@ from torchrl.data import LazyTensorStorage, SliceSampler, TensorDictReplayBuffer
 from torchrl.objectives import HardUpdate
 
 from algos import LearnerConfig, get_algorithm
+from algos.components import replay_episodes, update, with_transforms
 from algos.losses import TEAM_VALUE_KEY, RecurrentTDLoss
-from algos.trainer import replay_episodes, update, with_transforms
 from envs import UAVSearchEnv
 
 OBS = ("agents", "observation")

@@ -23,6 +23,7 @@ from PIL import Image
 from torchrl.envs import ExplorationType, set_exploration_type
 
 import algos.trainer as trainer
+from algos import components
 from algos.evaluation import evaluate
 from algos.registry import get_algorithm
 from algos.training_log import TrainingLogger, make_logger
@@ -58,11 +59,11 @@ def gif_frames(path: Path) -> int:
 def direct_found(run: Path) -> list[int]:
     """Per-episode targets found of the run's evaluation, computed without the replay code."""
     cfg = compose_config("algo=dqn", "budget=smoke", "env=search")
-    seed = cfg.seed + trainer.EVAL_SEED_OFFSET
-    base = trainer.make_env(cfg, cfg.budget.eval_episodes, seed, "cpu")
+    seed = cfg.seed + components.EVAL_SEED_OFFSET
+    base = components.make_env(cfg, cfg.budget.eval_episodes, seed, "cpu")
     algo = get_algorithm("dqn")(cfg.algo, base)
-    env = trainer.with_transforms(base, algo)
-    actor, _, _ = trainer.make_policy(algo, "cpu")
+    env = components.with_transforms(base, algo)
+    actor, _, _ = components.make_policy(algo, "cpu")
     loss = algo.make_loss(actor)
     loss.load_state_dict(torch.load(run / "checkpoint.pt", weights_only=False)["loss"])
     assert evaluate(actor, env, seed, cfg.env.t_limit)["targets_found"] == pytest.approx(

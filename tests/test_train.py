@@ -17,7 +17,7 @@ from omegaconf.errors import ConfigKeyError, ValidationError
 
 import algos.cell as cell_module
 import algos.trainer as trainer
-from algos import ALGORITHMS, get_algorithm
+from algos import ALGORITHMS, components, get_algorithm
 from algos.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS, RunConfigMismatch
 from benchmarks.report import build_report
 from benchmarks.sweep_runs import SUMMARY_FIELDS, FailedRun, RunKey, load_run
@@ -288,7 +288,7 @@ def test_reward_scale_leaves_reported_rewards_in_env_units(tmp_path):
 def test_a_diverged_run_stops_with_a_failed_summary_the_report_lists(algo, tmp_path):
     sweep = tmp_path / "smoke"
     run_dir = sweep / "paper" / algo / "n3" / "seed0"
-    with pytest.raises(trainer.DivergenceError) as info:  # lr 1e30: inf/nan at update 2
+    with pytest.raises(components.DivergenceError) as info:  # lr 1e30: inf/nan at update 2
         trainer.train(compose_config(f"algo={algo}", "budget=smoke", "algo.lr=1e30"), run_dir)
     assert str(run_dir) in str(info.value) and "update 2" in str(info.value)
     summary = json.loads((run_dir / "summary.json").read_text())

@@ -15,6 +15,7 @@ import torch
 
 import algos.cell as cell_module
 import algos.trainer as trainer
+from algos import components
 from algos.losses import batch_tensors
 from algos.preemption import Preempted
 from algos.registry import LEARNERS, get_algorithm
@@ -107,7 +108,7 @@ def test_a_stacked_run_interrupted_by_a_signal_resumes_to_the_uninterrupted_one(
 
 def test_stacked_seeds_that_diverge_are_marked_failed_and_named(tmp_path):
     paths = {s: tmp_path / f"seed{s}" for s in (0, 1)}
-    with pytest.raises(trainer.DivergenceError) as info:
+    with pytest.raises(components.DivergenceError) as info:
         trainer.train_seeds(compose_config("algo=podqn", *SMOKE, "algo.lr=1e30"), paths)
     for path in paths.values():
         assert str(path) in str(info.value)
@@ -128,19 +129,19 @@ def test_the_vmapped_loss_of_each_seed_equals_its_loss_module(algo):
     parts = []
     for seed in (0, 1):
         torch.manual_seed(seed)
-        env = trainer.make_env(cfg, 8, seed, "cpu")
+        env = components.make_env(cfg, 8, seed, "cpu")
         spec = get_algorithm(algo)(cfg.algo, env)
-        actor, _, policy = trainer.make_policy(spec, "cpu")
-        buffer = trainer.make_replay_buffer(cfg, spec, "cpu")
-        loss, updater, optimizer = trainer.make_learner(cfg, spec, actor, "cpu")
-        collector = trainer.make_collector(
-            trainer.with_transforms(env, spec), policy, 8 * cfg.env.t_limit, 1, "cpu"
+        actor, _, policy = components.make_policy(spec, "cpu")
+        buffer = components.make_replay_buffer(cfg, spec, "cpu")
+        loss, updater, optimizer = components.make_learner(cfg, spec, actor, "cpu")
+        collector = components.make_collector(
+            components.with_transforms(env, spec), policy, 8 * cfg.env.t_limit, 1, "cpu"
         )
-        buffer.extend(trainer.replay_episodes(next(iter(collector)), spec))
+        buffer.extend(components.replay_episodes(next(iter(collector)), spec))
         collector.shutdown()
         parts.append((spec, buffer, loss, updater, optimizer))
     stack = StackedUpdate(parts[0][0], cfg, *[[p[i] for p in parts] for i in (2, 4, 3)])
-    samples = [trainer.sample_batch(p[0], p[1], cfg) for p in parts]
+    samples = [components.sample_batch(p[0], p[1], cfg) for p in parts]
     expected = torch.stack([p[2](sample)["loss"] for p, sample in zip(parts, samples, strict=True)])
     tensors = [batch_tensors(sample, parts[0][0]) for sample in samples]
     batch = {k: torch.stack([t[k] for t in tensors]) for k in tensors[0]}

@@ -9,7 +9,7 @@ import math
 import pytest
 import torch
 
-from algos import trainer
+from algos import components
 from algos.losses import batch_tensors
 from algos.registry import get_algorithm
 from benchmarks import train_throughput
@@ -67,22 +67,24 @@ def test_reference_loss_equals_the_learners_loss_on_the_same_batch(algo):
     """Same modules, weights and batch: the plain update computes the real loss, and its
     sampler gives batches of the real shapes."""
     cfg = compose_config(f"algo={algo}", "budget=smoke", "algo.reward_scale=0.5")
-    env = trainer.make_env(cfg, cfg.budget.num_envs, 0, torch.device("cpu"))
+    env = components.make_env(cfg, cfg.budget.num_envs, 0, torch.device("cpu"))
     spec = get_algorithm(algo)(cfg.algo, env)
-    actor, exploration, policy = trainer.make_policy(spec, "cpu")
+    actor, exploration, policy = components.make_policy(spec, "cpu")
     exploration.eps.fill_(1.0)
-    buffer = trainer.make_replay_buffer(cfg, spec, "cpu")
-    loss_module, target_updater, optimizer = trainer.make_learner(cfg, spec, actor, "cpu")
+    buffer = components.make_replay_buffer(cfg, spec, "cpu")
+    loss_module, target_updater, optimizer = components.make_learner(cfg, spec, actor, "cpu")
     frames = cfg.budget.num_envs * cfg.env.t_limit
-    collector = trainer.make_collector(trainer.with_transforms(env, spec), policy, frames, 4, "cpu")
+    collector = components.make_collector(
+        components.with_transforms(env, spec), policy, frames, 4, "cpu"
+    )
     for batch in collector:
-        buffer.extend(trainer.replay_episodes(batch, spec))
+        buffer.extend(components.replay_episodes(batch, spec))
     collector.shutdown()
     for _ in range(3):  # the target net now differs from the online one
-        trainer.update(spec, buffer, loss_module, optimizer, cfg)
+        components.update(spec, buffer, loss_module, optimizer, cfg)
         target_updater.step()
     reference = ReferenceUpdate(spec, loss_module, cfg)
-    batch = trainer.sample_batch(spec, buffer, cfg)
+    batch = components.sample_batch(spec, buffer, cfg)
     real = loss_module(batch)["loss"].detach()
     torch.testing.assert_close(reference.loss(batch_tensors(batch, spec)).detach(), real)
 
