@@ -56,7 +56,18 @@ reproduce: $(STAMP)
 	$(PY) -m benchmarks.train -m algo=$(ALGOS) env=$(SCENARIOS) env.n_uavs=$(UAVS) \
 	    seed=$(firstword $(subst $(comma),$(space),$(SEEDS))) 'seeds=[$(SEEDS)]' budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
 	    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
-	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)
+	$(PY) -m benchmarks.report $(OUT)/$(BUDGET) $(if $(REPORT),--scenarios $(subst $(comma),$(space),$(SCENARIOS)) --out $(REPORT))
+
+# The committed grids: `make results-search` (or -paper, -unknown) is `make reproduce` of
+# one scenario with its seeds into results/grids/ (finished cells are skipped, so a grid
+# can be completed in parts; only the cells' small outputs are committed, see .gitignore)
+# and that scenario's report in results/<scenario>/.
+GRID_SEEDS_search  := 0,1,2,3,4
+GRID_SEEDS_paper   := 0,1,2,3,4
+GRID_SEEDS_unknown := 0,1,2
+results-%:
+	@test -n "$(GRID_SEEDS_$*)" || { echo "usage: make results-<search|paper|unknown>"; exit 2; }
+	$(MAKE) reproduce SCENARIOS=$* SEEDS=$(GRID_SEEDS_$*) OUT=results/grids REPORT=results/$*
 
 smoke:
 	$(MAKE) reproduce BUDGET=smoke SEEDS=$(or $(SMOKE_SEEDS),0)

@@ -146,3 +146,41 @@ def test_the_vmapped_loss_of_each_seed_equals_its_loss_module(algo):
     tensors = [batch_tensors(sample, parts[0][0]) for sample in samples]
     batch = {k: torch.stack([t[k] for t in tensors]) for k in tensors[0]}
     torch.testing.assert_close(stack.vmapped_losses(stack.params, stack.targets, batch), expected)
+
+
+def test_a_seed_that_diverges_leaves_the_stack_and_the_others_train_on_unchanged(
+    tmp_path, monkeypatch
+):
+    """One seed's non-finite loss (a poisoned reward in its 20th batch) fails that seed
+    only; the stack is rebuilt from the others' exported state, so seed 0 ends exactly as
+    it does beside a healthy partner."""
+    overrides = ["algo=dqn", *SMOKE]
+    healthy = {s: tmp_path / "healthy" / f"seed{s}" for s in (0, 1)}
+    trainer.train_seeds(compose_config(*overrides), healthy)
+    real_sample = cell_module.Cell.sample
+    calls = {"seed1": 0}
+
+    def poisoned_for_seed_1(cell):
+        batch = real_sample(cell)
+        if cell.cfg.seed == 1:
+            calls["seed1"] += 1
+            if calls["seed1"] == 20:  # in the second batch of updates
+                batch["reward"] = torch.full_like(batch["reward"], float("inf"))
+        return batch
+
+    monkeypatch.setattr(cell_module.Cell, "sample", poisoned_for_seed_1)
+    paths = {s: tmp_path / "poisoned" / f"seed{s}" for s in (0, 1)}
+    with pytest.raises(components.DivergenceError) as info:
+        trainer.train_seeds(compose_config(*overrides), paths)
+    assert str(paths[1]) in str(info.value) and str(paths[0]) not in str(info.value)
+    failed = json.loads((paths[1] / "summary.json").read_text())
+    assert failed["status"] == "failed" and "non-finite" in failed["reason"]
+    survivor = json.loads((paths[0] / "summary.json").read_text())
+    reference = json.loads((healthy[0] / "summary.json").read_text())
+    assert survivor["status"] == "finished" and survivor["updates"] == reference["updates"]
+    learning = ("frames", "updates", "loss", "epsilon")  # not the timings
+    rows, reference_rows = read_csv(paths[0] / "train.csv"), read_csv(healthy[0] / "train.csv")
+    assert [[r[k] for k in learning] for r in rows] == [
+        [r[k] for k in learning] for r in reference_rows
+    ]
+    assert survivor["final"] == reference["final"]
