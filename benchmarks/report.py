@@ -15,6 +15,9 @@ eval.csv; see `benchmarks.sweep_runs`) and writes, each atomically:
 - `table4.csv` / `table4.md`: the paper's Table 4 layout per scenario and UAV count
   (`benchmarks.table4`): mean, std, 95% CI, IQM over seeds; the paper's numbers beside
   the `paper` scenario.
+- `summary.md`: a table per metric with a row per algorithm and a column per UAV count,
+  per scenario; a learner's targets found marked where its CI excludes random's mean
+  (`benchmarks.summary_table`; the README's lead tables).
 - `aggregate.csv` / `aggregate.md`: the normalised score's IQM, mean, median and
   optimality gap per algorithm, per scenario and over all, and the probability of
   improvement of `--focus` over each other label, with 95% CIs (`benchmarks.aggregate`).
@@ -56,6 +59,7 @@ from algos.run_folder import METRICS, atomic_write_bytes
 from benchmarks import aggregate as aggregates
 from benchmarks import marl_eval, statistics
 from benchmarks.paper_numbers import ALGOS, N_UAVS
+from benchmarks.summary_table import summary_markdown
 from benchmarks.sweep_runs import (
     REQUIRED_VERSIONS,
     FailedRun,
@@ -75,6 +79,7 @@ OUTPUT_FILES = (
     "results.csv",
     "table4.csv",
     "table4.md",
+    "summary.md",
     "aggregate.csv",
     "aggregate.md",
     "fig9_<scenario>.png",
@@ -281,6 +286,8 @@ def build_report(
     atomic_write_bytes(out_dir / "results.csv", _csv_bytes(results))
     atomic_write_bytes(out_dir / "table4.csv", _csv_bytes(table4))
     atomic_write_bytes(out_dir / "table4.md", markdown.encode("utf-8"))
+    summary_md = summary_markdown(table4, scenarios, algos, n_uavs, last_evals)
+    atomic_write_bytes(out_dir / "summary.md", summary_md.encode("utf-8"))
     atomic_write_bytes(out_dir / "aggregate.csv", _csv_bytes(aggregate))
     atomic_write_bytes(out_dir / "aggregate.md", aggregate_md.encode("utf-8"))
     budget_text = f"budget {', '.join(budgets)}"

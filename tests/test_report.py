@@ -512,3 +512,33 @@ def test_a_metric_that_a_run_predates_reads_as_nan(tmp_path: Path) -> None:
     table = pd.read_csv(tmp_path / "table4.csv")
     assert table_cell(table, 3, "episode_length", "n_seeds", "dqn", evaluation="last") == 0
     assert results["final_targets_found"].item() == 9.0
+
+
+def test_summary_marks_learners_whose_ci_excludes_randoms_mean(tmp_path: Path) -> None:
+    """summary.md: a row per algorithm, a column per UAV count; ↑ / ↓ only where a
+    learner's whole CI lies above / below random's mean, nothing where it overlaps or
+    where a single seed gives no CI."""
+
+    def flat(value: float, seed: int) -> pd.DataFrame:
+        curve = learning_curve(value, seed)
+        curve["targets_found"] = value + 0.2 * seed  # every evaluation the same per seed
+        return curve
+
+    levels = {"random": 7.0, "dqn": 13.0, "vdn": 6.9, "qmix": 2.0, "prior_seek": 15.0}
+    for algo, value in levels.items():
+        for seed in range(4):
+            make_run(tmp_path, algo, 3, seed, curve=flat(value, seed), scenario="search")
+    make_run(tmp_path, "podqn", 3, 0, curve=flat(14.0, 0), scenario="search")  # one seed
+    build_report(tmp_path, algos=[*levels, "podqn"], n_uavs=[3, 4], reps=REPS)
+    text = (tmp_path / "summary.md").read_text()
+    targets = text.split("**Targets found")[1].split("**Normalised")[0]
+    rows = {
+        line.split(" | ")[0][2:]: line for line in targets.splitlines() if line.startswith("| ")
+    }
+    assert "13.30 [" in rows["DQN"] and rows["DQN"].count("↑") == 1
+    assert "↓" in rows["QMIX"] and "↑" not in rows["QMIX"]
+    assert "↑" not in rows["VDN"] and "↓" not in rows["VDN"]  # overlaps random's mean
+    assert "↑" not in rows["PODQN"] and rows["PODQN"].endswith("| 1 |")
+    assert "↑" not in rows["Random"] and "↑" not in rows["Prior seek (ref.)"]  # not learners
+    assert "4 UAVs" not in text  # no runs there: no column
+    assert text.count("| Algorithm |") == 4  # targets, normalised score, reward, success

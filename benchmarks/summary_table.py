@@ -1,0 +1,93 @@
+"""The one-screen summary of a sweep per scenario: summary.md.
+
+`table4.md` has a table per scenario and UAV count with every column; the summary turns
+it around, a table per metric with a row per algorithm and a column per UAV count, so
+a reader sees how each algorithm fares across team sizes at a glance (the README's lead
+tables are this file). Every cell is a run's score (the mean of its last evaluations)
+as mean [95% CI] over seeds, read from the `table4_frame`. A learner's targets-found
+cell is marked ↑ when its whole CI lies above random's mean in the same cell and ↓ when
+its whole CI lies below: the learner issue's "above random, CI excluding random's mean".
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import pandas as pd
+
+from algos.registry import LEARNERS
+from benchmarks.paper_numbers import display_name
+from benchmarks.table4 import NORMALISED
+
+SUMMARY_METRICS = (
+    ("targets_found", "Targets found (of 15)", 2),
+    (NORMALISED, "Normalised score (0 = random, 1 = best reference)", 2),
+    ("episode_reward", "Team episode reward", 0),
+    ("success_rate", "Success rate (all 15 found)", 2),
+)
+"""(metric, title, digits) of each summary table, in order."""
+
+
+def versus_random(full: pd.DataFrame, scenario: str, n: int, algo: str) -> str:
+    """' ↑' / ' ↓' when a learner's targets-found CI lies above / below random's mean."""
+    if algo not in LEARNERS or "random" not in full.columns:
+        return ""
+    mine = full.loc[(scenario, n, "last", "targets_found"), algo]
+    random_mean = full.loc[(scenario, n, "last", "targets_found", "mean"), "random"]
+    if mine["n_seeds"] < 2 or random_mean is None or mine["ci_low"] is None:  # 1 seed: no CI
+        return ""
+    if mine["ci_low"] > random_mean:
+        return " ↑"
+    return " ↓" if mine["ci_high"] < random_mean else ""
+
+
+def _cell(stats: pd.Series, digits: int) -> str:
+    if not stats["n_seeds"] or stats["mean"] is None:
+        return "—"
+    low, high = stats["ci_low"], stats["ci_high"]
+    interval = "" if low is None else f" [{low:.{digits}f}, {high:.{digits}f}]"
+    return f"{stats['mean']:.{digits}f}{interval}"
+
+
+def summary_markdown(
+    table: pd.DataFrame,
+    scenarios: Sequence[str],
+    algos: Sequence[str],
+    n_uavs: Sequence[int],
+    last_evals: int,
+) -> str:
+    """summary.md: per scenario, one table per metric of SUMMARY_METRICS."""
+    full = table.set_index(["scenario", "n_uavs", "evaluation", "metric", "statistic"])
+    full = full.sort_index()
+    lines = [
+        "# Summary per scenario",
+        "",
+        f"Each run's score is the mean of its last {last_evals} greedy evaluations; cells "
+        "are mean [95% stratified-bootstrap CI of the mean] over seeds (rliable). A "
+        "learner's targets found is marked ↑ (↓) when its whole CI lies above (below) "
+        "random's mean in the same cell. Full tables: table4.md.",
+    ]
+
+    def frame_of(scenario: str, n: int, metric: str) -> pd.DataFrame:
+        return full.loc[(scenario, n, "last", metric)]
+
+    for scenario in scenarios:
+        present = [n for n in n_uavs if any(frame_of(scenario, n, "targets_found").loc["n_seeds"])]
+        if not present:
+            continue
+        lines += ["", f"## {scenario}"]
+        for metric, title, digits in SUMMARY_METRICS:
+            lines += ["", f"**{title}**", ""]
+            lines.append("| Algorithm | " + " | ".join(f"{n} UAVs" for n in present) + " | Seeds |")
+            lines.append("|---|" + "---|" * (len(present) + 1))
+            for algo in algos:
+                cells = [frame_of(scenario, n, metric)[algo] for n in present]
+                if not any(c["n_seeds"] for c in cells):
+                    continue
+                texts = [_cell(c, digits) for c in cells]
+                if metric == "targets_found":
+                    marks = [versus_random(full, scenario, n, algo) for n in present]
+                    texts = [t + m for t, m in zip(texts, marks, strict=True)]
+                seeds = "/".join(str(c["n_seeds"]) for c in cells)
+                lines.append(f"| {display_name(algo)} | " + " | ".join(texts) + f" | {seeds} |")
+    return "\n".join(lines) + "\n"
