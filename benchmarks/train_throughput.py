@@ -5,7 +5,7 @@ each learner's update beside a minimal plain-PyTorch update of the same shapes.
         [--updates 20] [--batches 3] [--profile] [--quick] [--out bench_out/train_throughput.csv]
 
 For each (algorithm, n_uavs) cell, with the default budget and the paper env, the
-pieces are built by the trainer's own helpers (`algos.trainer`: make_env,
+pieces are built by the trainer's own helpers (`algos.components`: make_env,
 with_transforms, make_policy, make_replay_buffer, make_learner, make_collector,
 replay_episodes), so what is timed is what `train()` runs:
 
