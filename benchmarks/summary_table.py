@@ -77,17 +77,19 @@ def summary_markdown(
             continue
         lines += ["", f"## {scenario}"]
         for metric, title, digits in SUMMARY_METRICS:
-            lines += ["", f"**{title}**", ""]
-            lines.append("| Algorithm | " + " | ".join(f"{n} UAVs" for n in present) + " | Seeds |")
-            lines.append("|---|" + "---|" * (len(present) + 1))
+            rows = []
             for algo in algos:
                 cells = [frame_of(scenario, n, metric)[algo] for n in present]
-                if not any(c["n_seeds"] for c in cells):
-                    continue
+                if not any(c["n_seeds"] and c["mean"] is not None for c in cells):
+                    continue  # no runs, or a metric undefined here (no random / reference)
                 texts = [_cell(c, digits) for c in cells]
                 if metric == "targets_found":
                     marks = [versus_random(full, scenario, n, algo) for n in present]
                     texts = [t + m for t, m in zip(texts, marks, strict=True)]
                 seeds = "/".join(str(c["n_seeds"]) for c in cells)
-                lines.append(f"| {display_name(algo)} | " + " | ".join(texts) + f" | {seeds} |")
+                rows.append(f"| {display_name(algo)} | " + " | ".join(texts) + f" | {seeds} |")
+            if rows:
+                columns = " | ".join(f"{n} UAVs" for n in present)
+                lines += ["", f"**{title}**", "", f"| Algorithm | {columns} | Seeds |"]
+                lines += ["|---|" + "---|" * (len(present) + 1), *rows]
     return "\n".join(lines) + "\n"

@@ -542,3 +542,13 @@ def test_summary_marks_learners_whose_ci_excludes_randoms_mean(tmp_path: Path) -
     assert "↑" not in rows["Random"] and "↑" not in rows["Prior seek (ref.)"]  # not learners
     assert "4 UAVs" not in text  # no runs there: no column
     assert text.count("| Algorithm |") == 4  # targets, normalised score, reward, success
+
+
+def test_summary_leaves_out_a_metric_the_sweep_cannot_define(tmp_path: Path) -> None:
+    """Without random and a reference the normalised score is undefined: no empty table."""
+    for seed in range(2):
+        make_run(tmp_path, "dqn", 3, seed, final_targets=9.0 + seed, scenario="search")
+    build_report(tmp_path, algos=["dqn"], n_uavs=[3], reps=REPS)
+    text = (tmp_path / "summary.md").read_text()
+    assert "**Targets found" in text and "**Normalised" not in text
+    assert text.count("| DQN |") == 3  # targets, reward, success
