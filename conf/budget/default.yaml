@@ -1,5 +1,7 @@
-# A cell in about 1-2 minutes on one core of a 2-core CPU, long enough that
-# PODQN clearly learns: 1,600 episodes, epsilon annealed over the first half.
+# 1,600 episodes, epsilon annealed over the first half: with the tuned defaults every
+# learner finds 13.7-15 of 15 targets on env=search. A seed's share of its stacked job
+# is 7-320 s on one core (search grid: DQN 54-76 s; Double DQN at batch 32 and
+# PODQN / QMIX at 5 UAVs 230-320 s), within the 10-minute cell limit.
 defaults:
   - budget_schema
 name: default
