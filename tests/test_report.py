@@ -380,6 +380,7 @@ def test_cli_prints_the_markdown_table(tmp_path: Path, capsys: pytest.CaptureFix
         "results.csv",
         "table4.csv",
         "table4.md",
+        "summary.md",
         "aggregate.csv",
         "aggregate.md",
         "fig9_paper.png",
