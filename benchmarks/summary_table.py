@@ -17,7 +17,7 @@ import pandas as pd
 
 from algos.registry import LEARNERS
 from benchmarks.paper_numbers import display_name
-from benchmarks.table4 import NORMALISED
+from benchmarks.table4 import NORMALISED, format_cell
 
 SUMMARY_METRICS = (
     ("targets_found", "Targets found (of 15)", 2),
@@ -28,25 +28,14 @@ SUMMARY_METRICS = (
 """(metric, title, digits) of each summary table, in order."""
 
 
-def versus_random(full: pd.DataFrame, scenario: str, n: int, algo: str) -> str:
-    """' ↑' / ' ↓' when a learner's targets-found CI lies above / below random's mean."""
-    if algo not in LEARNERS or "random" not in full.columns:
+def versus_random(algo: str, targets: pd.Series, random_mean: float | None) -> str:
+    """' ↑' / ' ↓' when a learner's targets-found CI (`targets`: its cell's statistics)
+    lies above / below random's mean in the same cell."""
+    if algo not in LEARNERS or random_mean is None or targets["n_seeds"] < 2:  # 1 seed: no CI
         return ""
-    mine = full.loc[(scenario, n, "last", "targets_found"), algo]
-    random_mean = full.loc[(scenario, n, "last", "targets_found", "mean"), "random"]
-    if mine["n_seeds"] < 2 or random_mean is None or mine["ci_low"] is None:  # 1 seed: no CI
-        return ""
-    if mine["ci_low"] > random_mean:
+    if targets["ci_low"] > random_mean:
         return " ↑"
-    return " ↓" if mine["ci_high"] < random_mean else ""
-
-
-def _cell(stats: pd.Series, digits: int) -> str:
-    if not stats["n_seeds"] or stats["mean"] is None:
-        return "—"
-    low, high = stats["ci_low"], stats["ci_high"]
-    interval = "" if low is None else f" [{low:.{digits}f}, {high:.{digits}f}]"
-    return f"{stats['mean']:.{digits}f}{interval}"
+    return " ↓" if targets["ci_high"] < random_mean else ""
 
 
 def summary_markdown(
@@ -71,6 +60,10 @@ def summary_markdown(
     def frame_of(scenario: str, n: int, metric: str) -> pd.DataFrame:
         return full.loc[(scenario, n, "last", metric)]
 
+    def random_mean(scenario: str, n: int) -> float | None:
+        frame = frame_of(scenario, n, "targets_found")
+        return frame.loc["mean", "random"] if "random" in frame.columns else None
+
     for scenario in scenarios:
         present = [n for n in n_uavs if any(frame_of(scenario, n, "targets_found").loc["n_seeds"])]
         if not present:
@@ -80,11 +73,12 @@ def summary_markdown(
             rows = []
             for algo in algos:
                 cells = [frame_of(scenario, n, metric)[algo] for n in present]
-                if not any(c["n_seeds"] and c["mean"] is not None for c in cells):
+                if not any(c["n_seeds"] for c in cells):
                     continue  # no runs, or a metric undefined here (no random / reference)
-                texts = [_cell(c, digits) for c in cells]
+                texts = [format_cell(c, digits, with_std=False) for c in cells]
                 if metric == "targets_found":
-                    marks = [versus_random(full, scenario, n, algo) for n in present]
+                    randoms = [random_mean(scenario, n) for n in present]
+                    marks = [versus_random(algo, c, r) for c, r in zip(cells, randoms, strict=True)]
                     texts = [t + m for t, m in zip(texts, marks, strict=True)]
                 seeds = "/".join(str(c["n_seeds"]) for c in cells)
                 rows.append(f"| {display_name(algo)} | " + " | ".join(texts) + f" | {seeds} |")

@@ -65,13 +65,15 @@ def table4_frame(
     return table.where(table.notna(), None)  # None (not NaN) marks an undefined statistic
 
 
-def _format_cell(stats_of: pd.Series, digits: int) -> str:
-    """'mean ± std [ci_low, ci_high]' of one cell, or an em dash if it has no runs."""
+def format_cell(stats_of: pd.Series, digits: int, with_std: bool = True) -> str:
+    """'mean ± std [ci_low, ci_high]' of one cell ('mean [ci_low, ci_high]' without std),
+    or an em dash if it has no runs."""
     if not stats_of["n_seeds"]:
         return "—"
     mean, std, low, high = (stats_of[k] for k in ("mean", "std", "ci_low", "ci_high"))
     std_text = "n/a" if std is None else f"{std:.{digits}f}"
-    return f"{mean:.{digits}f} ± {std_text} [{low:.{digits}f}, {high:.{digits}f}]"
+    spread = f" ± {std_text}" if with_std else ""
+    return f"{mean:.{digits}f}{spread} [{low:.{digits}f}, {high:.{digits}f}]"
 
 
 def _mean_text(stats_of: pd.Series, digits: int) -> str:
@@ -137,19 +139,19 @@ def table4_markdown(
                     paper and paper_value("targets_found", n, algo) is not None
                 ):
                     continue  # neither our runs nor the paper's number to show
-                targets = _format_cell(cell("last", "targets_found", algo), 2)
-                columns = [display_name(algo), _format_cell(cell("last", NORMALISED, algo), 2)]
+                targets = format_cell(cell("last", "targets_found", algo), 2)
+                columns = [display_name(algo), format_cell(cell("last", NORMALISED, algo), 2)]
                 columns.append(f"**{targets}**" if algo == best else targets)
-                columns.append(_format_cell(cell("final", "targets_found", algo), 2))
+                columns.append(format_cell(cell("final", "targets_found", algo), 2))
                 if paper:
                     columns.append(_paper_text("targets_found", n, algo))
                 columns.append(_mean_text(cell("best", "targets_found", algo), 2))
                 if has_absolute:
-                    columns.append(_format_cell(cell("absolute", "targets_found", algo), 2))
-                columns.append(_format_cell(cell("last", "episode_reward", algo), 1))
+                    columns.append(format_cell(cell("absolute", "targets_found", algo), 2))
+                columns.append(format_cell(cell("last", "episode_reward", algo), 1))
                 if paper:
                     columns.append(_paper_text("episode_reward", n, algo))
-                columns.append(_format_cell(cell("last", "success_rate", algo), 2))
+                columns.append(format_cell(cell("last", "success_rate", algo), 2))
                 columns.append(str(cell("last", "targets_found", algo)["n_seeds"]))
                 lines.append("| " + " | ".join(columns) + " |")
     return "\n".join(lines) + "\n"
