@@ -43,6 +43,7 @@ from algos.run_folder import (
     TRAIN_COLUMNS,
     RunFolder,
     atomic_write_text,
+    machine,
     versions,
     write_csv,
 )
@@ -337,4 +338,5 @@ def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> d
         "final": final,
         "best": {k: best_row[k] for k in METRICS},
         "versions": versions(),
+        "machine": machine(str(device)),
     }

@@ -6,7 +6,7 @@ Layout (read by `benchmarks.report`):
                    envs.uav_search.EPISODE_METRICS (one row per evaluation, from frame 0)
     train.csv      frames,updates,loss,epsilon,frames_per_s,updates_per_s
     summary.json   status "finished", final and best metrics, frames, wall time, versions,
-                   the cell's config fingerprint
+                   the machine (CPU, its vector ISA, BLAS), the cell's config fingerprint
     checkpoint.pt  everything needed to resume bit-exactly at a batch boundary
     best_policy.pt learners: the weights at the best evaluation (the summary's "best" row)
 
@@ -84,6 +84,40 @@ def versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             found[key] = "unknown"
     return found
+
+
+def machine(device: str = "cpu") -> dict[str, Any]:
+    """What can make one fingerprint's numbers differ between machines.
+
+    Seeded runs repeat bit for bit on one machine but drift on another (the first
+    batch's losses agree to ~1e-8, then diverge): kernels pick their vector width and
+    reduction order by CPU capability and BLAS, so a reader comparing two runs of one
+    fingerprint needs these to tell why they differ.
+    """
+    import re
+
+    import torch
+
+    found = {
+        "cpu": _cpu_model(),
+        "cpu_count": os.cpu_count(),
+        "cpu_capability": torch.backends.cpu.get_cpu_capability(),
+        "blas": ",".join(re.findall(r"BLAS_INFO=(\w+)", torch.__config__.show())) or "unknown",
+        "torch_threads": torch.get_num_threads(),
+    }
+    if str(device).startswith("cuda") and torch.cuda.is_available():
+        found["gpu"] = torch.cuda.get_device_name(torch.device(device))
+    return found
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine() or "unknown"
 
 
 class RunFolder:

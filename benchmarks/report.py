@@ -75,6 +75,8 @@ DEFAULT_LAST_EVALS = 5  # SPEC §7: a cell's score is the mean of its last 5 eva
 OPTIONAL_VERSIONS = ("python", "uav_search_bench")
 IDENTITY_FIELDS = ("scenario", "algo", "n_uavs", "seed", "budget", "fingerprint")
 PROGRESS_FIELDS = ("frames", "episodes", "updates", "wall_time_s", "device")
+# Where a run trained (summary.json "machine"; empty for runs written before it existed).
+MACHINE_FIELDS = ("cpu", "cpu_capability", "blas")
 OUTPUT_FILES = (
     "results.csv",
     "table4.csv",
@@ -96,6 +98,7 @@ RESULT_COLUMNS = (
     *(f"{group}_{NORMALISED}" for group in EVALUATIONS),
     *PROGRESS_FIELDS,
     *(f"{v}_version" for v in (*REQUIRED_VERSIONS, *OPTIONAL_VERSIONS)),
+    *(f"machine_{field}" for field in MACHINE_FIELDS),
 )
 
 
@@ -124,6 +127,8 @@ def results_frame(
         row |= {k: s[k] for k in PROGRESS_FIELDS}
         for package in (*REQUIRED_VERSIONS, *OPTIONAL_VERSIONS):
             row[f"{package}_version"] = s["versions"].get(package, "")
+        for field in MACHINE_FIELDS:
+            row[f"machine_{field}"] = s.get("machine", {}).get(field, "")
         rows.append(row)
     frame = pd.DataFrame(rows, columns=list(RESULT_COLUMNS))
     for group in EVALUATIONS:

@@ -260,6 +260,17 @@ def test_summary_records_the_scenario_and_a_seed_free_fingerprint(tmp_path):
     assert seed0["fingerprint"] == seed1["fingerprint"] != other["fingerprint"]
 
 
+def test_summary_records_the_machine_that_can_explain_cross_machine_drift(tmp_path):
+    summary = trainer.train(compose_config("algo=random", "budget=smoke"), tmp_path / "a")
+    machine = summary["machine"]
+    assert machine["cpu_capability"] == torch.backends.cpu.get_cpu_capability()
+    assert machine["cpu_count"] == os.cpu_count() and machine["cpu"]
+    assert machine["blas"] in torch.__config__.show() and machine["torch_threads"] >= 1
+    assert "gpu" not in machine  # a CPU run names no GPU
+    written = json.loads((tmp_path / "a" / "summary.json").read_text())
+    assert written["machine"] == machine
+
+
 def test_the_cli_puts_scenario_and_result_changing_overrides_in_the_path(tmp_path):
     command = [
         sys.executable, "-m", "benchmarks.train", "-m", "algo=random", "budget=smoke",
