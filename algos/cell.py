@@ -338,5 +338,5 @@ def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> d
         "final": final,
         "best": {k: best_row[k] for k in METRICS},
         "versions": versions(),
-        "machine": machine(str(device)),
+        "machine": machine(device),
     }

@@ -24,6 +24,7 @@ import io
 import json
 import os
 import platform
+import re
 import tempfile
 from importlib import metadata
 from pathlib import Path
@@ -86,7 +87,7 @@ def versions() -> dict[str, str]:
     return found
 
 
-def machine(device: str = "cpu") -> dict[str, Any]:
+def machine(device: Any = "cpu") -> dict[str, Any]:
     """What can make one fingerprint's numbers differ between machines.
 
     Seeded runs repeat bit for bit on one machine but drift on another (the first
@@ -94,9 +95,7 @@ def machine(device: str = "cpu") -> dict[str, Any]:
     reduction order by CPU capability and BLAS, so a reader comparing two runs of one
     fingerprint needs these to tell why they differ.
     """
-    import re
-
-    import torch
+    import torch  # lazily: the report reads run folders without needing torch loaded
 
     found = {
         "cpu": _cpu_model(),
