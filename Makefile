@@ -8,16 +8,21 @@ SEEDS  ?= 0,1,2
 JOBS   ?= 2
 # The grid comes from the algorithm registry (every learner and reference policy), the
 # slowest cells first (reports keep table order whatever the launch order).
-ALGOS  ?= $(shell $(PY) -m algos.registry grid)
+ALGOS  ?= $(shell $(PY) -m algos grid)
 SCENARIOS ?= search,paper,unknown
 UAVS   ?= 5,4,3
 OUT    ?= runs
+# Extra Hydra overrides for every job of `make reproduce` (e.g. ARGS=hparams=paper), and
+# extra options for its report (e.g. REPORT_ARGS='--algos dqn dqn@hparams=paper').
+ARGS   ?=
+REPORT_ARGS ?=
 comma  := ,
 space  := $(subst ,, )
 
 TRIALS ?= 16
 
-.PHONY: install test lint format demo bench-env bench-train smoke reproduce report tune lock clean benchmarl
+.PHONY: install test lint format demo bench-env bench-train smoke reproduce report tune lock clean benchmarl \
+	results-search-hparams-paper
 
 install: $(STAMP)
 
@@ -55,8 +60,8 @@ bench-train: $(STAMP)
 reproduce: $(STAMP)
 	$(PY) -m benchmarks.train -m algo=$(ALGOS) env=$(SCENARIOS) env.n_uavs=$(UAVS) \
 	    seed=$(firstword $(subst $(comma),$(space),$(SEEDS))) 'seeds=[$(SEEDS)]' budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
-	    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
-	$(PY) -m benchmarks.report $(OUT)/$(BUDGET) $(if $(REPORT),--scenarios $(subst $(comma),$(space),$(SCENARIOS)) --out $(REPORT))
+	    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS) $(ARGS)
+	$(PY) -m benchmarks.report $(OUT)/$(BUDGET) $(if $(REPORT),--scenarios $(subst $(comma),$(space),$(SCENARIOS)) --out $(REPORT)) $(REPORT_ARGS)
 
 # The committed grids: `make results-search` (or -paper, -unknown) is `make reproduce` of
 # one scenario with its seeds into results/grids/ (finished cells are skipped, so a grid
@@ -65,9 +70,22 @@ reproduce: $(STAMP)
 GRID_SEEDS_search  := 0,1,2,3,4
 GRID_SEEDS_paper   := 0,1,2,3,4
 GRID_SEEDS_unknown := 0,1,2
+# The report names the registry's entries, so variant cells in the same folder (below)
+# stay out of these reports.
 results-%:
 	@test -n "$(GRID_SEEDS_$*)" || { echo "usage: make results-<search|paper|unknown>"; exit 2; }
-	$(MAKE) reproduce SCENARIOS=$* SEEDS=$(GRID_SEEDS_$*) OUT=results/grids REPORT=results/$*
+	$(MAKE) reproduce SCENARIOS=$* SEEDS=$(GRID_SEEDS_$*) OUT=results/grids REPORT=results/$* \
+	    REPORT_ARGS='--algos $(shell $(PY) -m algos all)'
+
+# `search` once more with the paper's Table 1 settings (`hparams=paper`), learners only:
+# each lands in <algo>@hparams=paper/ beside the tuned cell, and the report in
+# results/search-hparams-paper/ puts the two side by side (random as the floor).
+PAPER_PAIRS = random $(foreach a,$(subst $(comma),$(space),$(LEARNERS)),$(a) $(a)@hparams=paper)
+LEARNERS = $(shell $(PY) -m algos learners)
+results-search-hparams-paper:
+	$(MAKE) reproduce SCENARIOS=search SEEDS=$(GRID_SEEDS_search) OUT=results/grids \
+	    ALGOS=$(LEARNERS) ARGS=hparams=paper REPORT=results/search-hparams-paper \
+	    REPORT_ARGS='--algos $(PAPER_PAIRS)'
 
 smoke:
 	$(MAKE) reproduce BUDGET=smoke SEEDS=$(or $(SMOKE_SEEDS),0)

@@ -9,8 +9,6 @@ in `_ENTRIES` and one YAML in `conf/algo/`.
 
 from __future__ import annotations
 
-import sys
-
 from algos.base import Algorithm
 from algos.dqn import DQN, DoubleDQN, DuelingDQN
 from algos.mixers import QMIX, VDN
@@ -40,17 +38,3 @@ def get_algorithm(name: str) -> type[Algorithm]:
 def base_name(label: str) -> str:
     """The registry name of a run-folder label: `dqn@algo.lr=0.001` -> `dqn`."""
     return label.split("@", 1)[0]
-
-
-if __name__ == "__main__":
-    # `python -m algos.registry [all|grid|learners|references]`: a comma-separated list for
-    # make. `grid` is `all` in launch order: learners from the end of the table (the
-    # recurrent ones, the slowest cells) first, so the joblib pool's last jobs are short.
-    which = sys.argv[1] if len(sys.argv) > 1 else "all"
-    names = {
-        "all": tuple(ALGORITHMS),
-        "grid": (*reversed(LEARNERS), *(name for name in ALGORITHMS if name not in LEARNERS)),
-        "learners": LEARNERS,
-        "references": REFERENCES,
-    }[which]
-    print(",".join(names))

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import subprocess
+import sys
+
 import pytest
 import torch
 from tensordict.nn import TensorDictSequential
@@ -14,6 +17,7 @@ from algos import ALGORITHMS, get_algorithm
 from algos.components import first_episodes, with_transforms
 from algos.losses import RecurrentTDLoss
 from algos.networks import Conv1dFeatures, DuelingHead
+from algos.registry import LEARNERS
 from envs import UAVSearchEnv
 
 ACTION_VALUE = ("agents", "action_value")
@@ -33,6 +37,19 @@ def test_registry_starts_with_the_papers_seven_in_table_order():
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"algo\.name must be one of .*podqn"):
         get_algorithm("ppo")
+
+
+def test_make_reads_the_grid_from_the_registry_cli():
+    """`python -m algos grid` (the Makefile's ALGOS): every entry once, slowest learners first."""
+    run = subprocess.run(
+        [sys.executable, "-W", "error::RuntimeWarning", "-m", "algos", "grid"],
+        capture_output=True, text=True, check=True, timeout=120,
+    )  # fmt: skip
+    names = run.stdout.strip().split(",")
+    assert sorted(names) == sorted(ALGORITHMS)
+    assert names[: len(LEARNERS)] == list(reversed(LEARNERS))
+    bad = subprocess.run([sys.executable, "-m", "algos", "gird"], capture_output=True, text=True)
+    assert bad.returncode != 0 and "grid|learners" in bad.stderr
 
 
 @pytest.mark.parametrize("name", list(ALGORITHMS))

@@ -1,0 +1,22 @@
+"""`python -m algos [all|grid|learners|references]`: registry names, comma-separated, for make.
+
+`grid` is `all` in launch order: learners from the end of the table (the recurrent ones,
+the slowest cells) first, so the joblib pool's last jobs are short. (Here rather than in
+`algos/registry.py`, which the package imports: running that module with `-m` would
+import it twice.)
+"""
+
+import sys
+
+from algos.registry import ALGORITHMS, LEARNERS, REFERENCES
+
+which = sys.argv[1] if len(sys.argv) > 1 else "all"
+names = {
+    "all": tuple(ALGORITHMS),
+    "grid": (*reversed(LEARNERS), *(name for name in ALGORITHMS if name not in LEARNERS)),
+    "learners": LEARNERS,
+    "references": REFERENCES,
+}
+if which not in names:
+    sys.exit(f"usage: python -m algos [{'|'.join(names)}], got {which!r}")
+print(",".join(names[which]))
