@@ -19,6 +19,7 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import pandas as pd
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
@@ -29,9 +30,12 @@ from benchmarks.plots import (
     BAND_ALPHA,
     OKABE_ITO,
     algo_style,
+    caption,
+    figure_legend,
     png_bytes,
     shared_frames,
     style_axes,
+    suptitle,
 )
 from benchmarks.sweep_runs import FinishedRun
 
@@ -79,27 +83,17 @@ def _markers(axes: Axes, vertical: bool) -> None:
         line(value, color=OKABE_ITO["grey"], linestyle="--", linewidth=0.8, zorder=1)
 
 
-def _finish(figure: Figure, axes: list[Axes], title: str, caption: str) -> bytes:
+def _finish(figure: Figure, axes: list[Axes], title: str, caption_text: str) -> bytes:
     """Legend of every drawn label, bold title, caption below; PNG bytes."""
-    handles: dict[str, object] = {}
+    handles: dict[str, Artist] = {}
     for panel in axes:
         for handle, label in zip(*panel.get_legend_handles_labels(), strict=True):
             handles.setdefault(label, handle)
     if handles:
-        figure.legend(
-            handles=list(handles.values()),
-            labels=list(handles),
-            loc="outside upper center",
-            ncol=min(len(handles), 6),
-            frameon=False,
-            fontsize=10,
-            handlelength=2.6,
-            title=title,
-            title_fontproperties={"size": 13, "weight": "bold"},
-        )
+        figure_legend(figure, list(handles.values()), title, fontsize=10, max_columns=6)
     else:
-        figure.suptitle(title, fontsize=13, fontweight="bold")
-    figure.supxlabel(caption, fontsize=9.5, color="#444444")
+        suptitle(figure, title)
+    caption(figure, caption_text)
     return png_bytes(figure)
 
 

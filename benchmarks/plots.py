@@ -16,13 +16,17 @@ reference policies) are dashed and PODQN is drawn thicker, so lines differ witho
 from __future__ import annotations
 
 import io
+import textwrap
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
+from matplotlib.artist import Artist
 from matplotlib.axes import Axes
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.legend import Legend
 from matplotlib.lines import Line2D
 from matplotlib.ticker import EngFormatter
 
@@ -179,6 +183,64 @@ def png_bytes(figure: Figure) -> bytes:
     return buffer.getvalue()
 
 
+def _fits_width(figure: Figure, artist: Artist) -> bool:
+    """Whether the drawn `artist` is no wider than the figure (a PNG of fixed size clips
+    whatever sticks out, and constrained layout does not shrink a legend or a caption)."""
+    if not isinstance(figure.canvas, FigureCanvasAgg):
+        FigureCanvasAgg(figure)
+    extent = artist.get_window_extent(figure.canvas.get_renderer())
+    return extent.width <= 0.98 * figure.bbox.width
+
+
+def wrap_to_width(figure: Figure, text: str, **font: object) -> str:
+    """`text` with line breaks where it must have them to fit the figure's width."""
+    probe = figure.text(0, 0, text, **font)
+    try:
+        width = len(text)
+        while width > 20 and not _fits_width(figure, probe):
+            width = int(width * 0.9)
+            probe.set_text(textwrap.fill(text, width))
+        return probe.get_text()
+    finally:
+        probe.remove()
+
+
+def figure_legend(
+    figure: Figure, handles: Sequence[Artist], title: str, fontsize: float, max_columns: int
+) -> Legend:
+    """The legend above the panels, headed by the bold title, in the most columns (up to
+    `max_columns`) that fit the figure's width: one row on a wide figure, several on a
+    one-panel figure, never clipped at its edges."""
+    title = wrap_to_width(figure, title, fontsize=13, fontweight="bold")
+    for columns in range(max(1, min(len(handles), max_columns)), 0, -1):
+        legend = figure.legend(
+            handles=list(handles),
+            loc="outside upper center",
+            ncol=columns,
+            frameon=False,
+            fontsize=fontsize,
+            handlelength=2.6,
+            title=title,
+            title_fontproperties={"size": 13, "weight": "bold"},
+        )
+        if columns == 1 or _fits_width(figure, legend):
+            return legend
+        legend.remove()
+    raise AssertionError("unreachable: one column always returns")
+
+
+def suptitle(figure: Figure, text: str) -> None:
+    """The bold title above the panels (when no legend carries it), wrapped to fit."""
+    font = {"fontsize": 13, "fontweight": "bold"}
+    figure.suptitle(wrap_to_width(figure, text, **font), **font)
+
+
+def caption(figure: Figure, text: str) -> None:
+    """The grey caption under the panels, wrapped to the figure's width."""
+    font = {"fontsize": 9.5, "color": "#444444"}
+    figure.supxlabel(wrap_to_width(figure, text, **font), **font)
+
+
 def algo_style(algo: str, index: int) -> LineStyle:
     """The registry entry's style (dashed if it does not learn); a variant label
     (`dqn@algo.lr=...`) or an unknown entry gets a spare colour, dotted."""
@@ -231,20 +293,11 @@ def render_fig9(
     if context:
         title = f"{title}: {context}"
     if handles:  # the title heads the legend, so constrained layout stacks them cleanly
-        figure.legend(
-            handles=handles,
-            loc="outside upper center",
-            ncol=len(handles),
-            frameon=False,
-            fontsize=11,
-            handlelength=2.6,
-            title=title,
-            title_fontproperties={"size": 13, "weight": "bold"},
-        )
+        figure_legend(figure, handles, title, fontsize=11, max_columns=len(handles))
     else:
-        figure.suptitle(title, fontsize=13, fontweight="bold")
+        suptitle(figure, title)
     if drawn:
-        figure.supxlabel(_band_caption(drawn), fontsize=9.5, color="#444444")
+        caption(figure, _band_caption(drawn))
     return png_bytes(figure)
 
 
@@ -273,13 +326,12 @@ def render_fig10(
         if len(drawn) > before:
             axes.legend(frameon=False, fontsize=10)
     suffix = f": {context}" if context else ""
-    figure.suptitle(
+    suptitle(
+        figure,
         f"{display_name(algo)} across UAV counts (layout of the paper's Figure 10){suffix}",
-        fontsize=13,
-        fontweight="bold",
     )
     if drawn:
-        figure.supxlabel(_band_caption(drawn), fontsize=9.5, color="#444444")
+        caption(figure, _band_caption(drawn))
     return png_bytes(figure)
 
 

@@ -12,7 +12,9 @@ import pandas as pd
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+from matplotlib.figure import Figure
 
+from algos.registry import ALGORITHMS
 from benchmarks import plots, report, statistics, table4
 from benchmarks.paper_numbers import ALGOS, N_UAVS, TABLE4
 from benchmarks.report import build_report, main
@@ -398,6 +400,27 @@ def test_figures_are_written_with_the_expected_size(full_report: Path) -> None:
         path = full_report / name
         assert path.stat().st_size > 50_000
         assert png_size(path) == (round(width_in * plots.DPI), round(height_in * plots.DPI))
+
+
+def test_legend_title_and_caption_stay_inside_a_figure_of_any_width() -> None:
+    """A fixed-size PNG clips what sticks out: ten labels and a long title wrap into rows
+    and lines, fewer columns on a one-panel figure than on a wide one."""
+    columns, wrapped = {}, {}
+    for width_in in (5.6, 11.0):
+        figure = Figure(figsize=(width_in, 4.4), layout="constrained")
+        axes = figure.subplots()
+        handles = [axes.plot([0, 1], [i, i], label=a)[0] for i, a in enumerate(ALGORITHMS)]
+        title = "Sample efficiency: budget default, run score = mean of the last 5 evaluations"
+        legend = plots.figure_legend(figure, handles, title, fontsize=10, max_columns=10)
+        plots.caption(figure, "IQM over runs and UAV counts of each evaluation's score. " * 3)
+        renderer = figure.canvas.get_renderer()
+        for artist in (legend, figure._supxlabel):
+            extent = artist.get_window_extent(renderer)
+            assert extent.x0 >= 0 and extent.x1 <= figure.bbox.width, (width_in, artist)
+        columns[width_in] = legend._ncols
+        wrapped[width_in] = "\n" in legend.get_title().get_text()
+    assert 1 < columns[5.6] < columns[11.0] < len(ALGORITHMS)
+    assert wrapped == {5.6: True, 11.0: False}
 
 
 def test_rerunning_overwrites_cleanly(tmp_path: Path) -> None:
