@@ -40,6 +40,8 @@ FIG10_SIZE_IN = (11.0, 4.6)
 CURVE_BOOTSTRAP_RESAMPLES = 1_000  # at most, for a drawn band; the tables' CIs use `--reps`
 CURVE_METRICS = (("targets_found", "Targets found"), ("episode_reward", "Episode reward (team)"))
 BAND_ALPHA = 0.16
+TITLE_FONT = {"fontsize": 13, "fontweight": "bold"}
+CAPTION_FONT = {"fontsize": 9.5, "color": "#444444"}
 
 OKABE_ITO = {
     "black": "#000000",
@@ -211,7 +213,7 @@ def figure_legend(
     """The legend above the panels, headed by the bold title, in the most columns (up to
     `max_columns`) that fit the figure's width: one row on a wide figure, several on a
     one-panel figure, never clipped at its edges."""
-    title = wrap_to_width(figure, title, fontsize=13, fontweight="bold")
+    title = wrap_to_width(figure, title, **TITLE_FONT)
     for columns in range(max(1, min(len(handles), max_columns)), 0, -1):
         legend = figure.legend(
             handles=list(handles),
@@ -221,7 +223,10 @@ def figure_legend(
             fontsize=fontsize,
             handlelength=2.6,
             title=title,
-            title_fontproperties={"size": 13, "weight": "bold"},
+            title_fontproperties={
+                "size": TITLE_FONT["fontsize"],
+                "weight": TITLE_FONT["fontweight"],
+            },
         )
         if columns == 1 or _fits_width(figure, legend):
             return legend
@@ -231,14 +236,12 @@ def figure_legend(
 
 def suptitle(figure: Figure, text: str) -> None:
     """The bold title above the panels (when no legend carries it), wrapped to fit."""
-    font = {"fontsize": 13, "fontweight": "bold"}
-    figure.suptitle(wrap_to_width(figure, text, **font), **font)
+    figure.suptitle(wrap_to_width(figure, text, **TITLE_FONT), **TITLE_FONT)
 
 
 def caption(figure: Figure, text: str) -> None:
     """The grey caption under the panels, wrapped to the figure's width."""
-    font = {"fontsize": 9.5, "color": "#444444"}
-    figure.supxlabel(wrap_to_width(figure, text, **font), **font)
+    figure.supxlabel(wrap_to_width(figure, text, **CAPTION_FONT), **CAPTION_FONT)
 
 
 def algo_style(algo: str, index: int) -> LineStyle:
