@@ -10,6 +10,12 @@ is skipped on re-launch and an interrupted one resumes from its checkpoint. `see
 trains several seeds side by side in one job (`algos.trainer.train_seeds`: one vmapped
 update for all of them), into sibling seed<s> folders that single runs would write.
 
+A refused config (a bad value, a run folder of another config, a corrupt or busy run
+folder, more memory than the machine has) ends a single run with exit status 2 and the
+one-line error; most are caught by `${checked:}` before Hydra creates any folder
+(`conf/config.yaml`). In a multirun the error is Hydra's to report, per job.
+`HYDRA_FULL_ERROR=1` shows the full trace.
+
 The job returns its score (SPEC §7: mean targets found over the last 5 evaluations,
 averaged over `seeds`), which is what a sweeper such as the Optuna one maximises.
 """
@@ -21,15 +27,30 @@ from pathlib import Path
 
 import hydra
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+from conf.checks import ConfigValueError, refuse
 from conf.schema import register_configs
+from envs.config import ConfigError
 
 register_configs()
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float:
+    from algos.run_folder import CorruptRunFolder, RunConfigMismatch, RunFolderBusy
+
+    try:
+        return run_job(cfg)
+    except (ConfigError, ConfigValueError, RunConfigMismatch, CorruptRunFolder, RunFolderBusy) as e:
+        if HydraConfig.get().mode == RunMode.MULTIRUN:
+            raise
+        refuse(e)
+        raise  # unreachable: refuse() exits
+
+
+def run_job(cfg: DictConfig) -> float:
     from algos.run_folder import RunFolder
     from algos.trainer import train, train_seeds  # heavy imports after Hydra validated cfg
 

@@ -110,3 +110,15 @@ def check_fields(config: Any, prefix: str, rules: Mapping[str, Rule]) -> None:
         if not rule.allows(value):
             label = f"{prefix}.{name}" if prefix else name
             raise ConfigValueError(f"{label} must be {rule.describe()}, got {value!r}")
+
+
+def refuse(error: Exception) -> None:
+    """End the program on a refused config: the one-line error on stderr and exit status
+    2, no traceback under it. `HYDRA_FULL_ERROR=1` re-raises it for the full trace."""
+    import os
+    import sys
+
+    if os.environ.get("HYDRA_FULL_ERROR") == "1":
+        raise error
+    print(f"error: {error}", file=sys.stderr)
+    raise SystemExit(2)

@@ -2,6 +2,8 @@
 # A run's folder: <out_dir>/<budget>/<scenario>/<algo>/n<n_uavs>/seed<seed>/, where each
 # of the first three levels carries its section's other overrides as "@key=value,...",
 # so distinct configs never share a folder (conf/run_identity.py says which keys count).
+# `${checked:}` (conf/schema.py) validates the whole config when Hydra resolves the
+# folder, before it creates one: a refused config leaves nothing on disk.
 defaults:
   - train_schema
   - env: paper
@@ -15,9 +17,9 @@ defaults:
 
 hydra:
   run:
-    dir: ${out_dir}/${budget.name}${variant:${hydra:overrides.task},budget}/${env.name}${variant:${hydra:overrides.task},env}/${algo.name}${variant:${hydra:overrides.task},algo}/n${env.n_uavs}/seed${seed}
+    dir: ${checked:}${out_dir}/${budget.name}${variant:${hydra:overrides.task},budget}/${env.name}${variant:${hydra:overrides.task},env}/${algo.name}${variant:${hydra:overrides.task},algo}/n${env.n_uavs}/seed${seed}
   sweep:
-    dir: ${out_dir}
-    subdir: ${budget.name}${variant:${hydra:overrides.task},budget}/${env.name}${variant:${hydra:overrides.task},env}/${algo.name}${variant:${hydra:overrides.task},algo}/n${env.n_uavs}/seed${seed}
+    dir: ${checked:}${out_dir}
+    subdir: ${checked:}${budget.name}${variant:${hydra:overrides.task},budget}/${env.name}${variant:${hydra:overrides.task},env}/${algo.name}${variant:${hydra:overrides.task},algo}/n${env.n_uavs}/seed${seed}
   job:
     chdir: false

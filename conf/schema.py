@@ -7,22 +7,26 @@ before anything runs, naming the key.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import ClassVar
 
 from hydra.core.config_store import ConfigStore
-from omegaconf import MISSING, OmegaConf
+from omegaconf import MISSING, DictConfig, OmegaConf
 
 from algos.base import AlgoConfig
 from conf.checks import (
+    ConfigValueError,
     Rule,
     check_fields,
     nonnegative_int,
     one_of,
     positive_int,
+    refuse,
 )
 from conf.run_identity import folder_variant
-from envs.config import EnvConfig
+from envs.config import NAME_PATTERN, ConfigError, EnvConfig
 
 LOGGERS = ("csv", "wandb", "tensorboard")
 WANDB_MODES = ("offline", "online")
@@ -62,6 +66,7 @@ class BudgetConfig:
 
     def validate(self) -> None:
         check_fields(self, "budget", self.RULES)
+        _check_folder_name("budget.name", self.name)
 
 
 @dataclass
@@ -122,10 +127,49 @@ class TrainConfig:
     def validate(self) -> None:
         """Every field of every section; errors name the field (e.g. budget.total_frames)."""
         check_fields(self, "", self.RULES)
-        self.env.validate()
+        if not self.out_dir.strip() or Path(self.out_dir).expanduser().resolve() == Path("/"):
+            raise ConfigValueError(
+                f"out_dir must name a folder other than the filesystem root, got {self.out_dir!r}"
+            )
+        if len(set(self.seeds)) != len(self.seeds):
+            raise ConfigValueError(
+                f"seeds must not repeat a seed (each seed is one run folder), got {self.seeds}"
+            )
+        if self.seeds and self.seed not in self.seeds:
+            raise ConfigValueError(
+                f"seed must be one of seeds={self.seeds} when seeds is given (it names the "
+                f"job's folder), got seed={self.seed}"
+            )
+        try:
+            self.env.validate()
+        except ConfigError as error:  # EnvConfig names its fields bare: say whose they are
+            raise ConfigError(_qualified("env", str(error), EnvConfig)) from error
         self.algo.validate()
+        _check_folder_name("algo.name", self.algo.name)
         self.budget.validate()
         self.logger.validate()
+
+    def input_files(self) -> dict[str, str]:
+        """{dotted key: path} of every file the config names (their contents are part of
+        the run's identity, `conf.run_identity.input_digests`)."""
+        named = {f"env.{name}": getattr(self.env, name) for name in self.env.FILE_FIELDS}
+        return {key: path for key, path in named.items() if path}
+
+
+def _qualified(section: str, message: str, config_class: type) -> str:
+    """ "n_uavs must be ..." -> "env.n_uavs must be ..." when it starts with a field name."""
+    first = message.split(" ", 1)[0]
+    known = {f.name for f in dataclasses.fields(config_class)}
+    return f"{section}.{message}" if first in known else message
+
+
+def _check_folder_name(label: str, value: str) -> None:
+    """A label that becomes a folder name: no separators, no '..', nothing empty."""
+    if not NAME_PATTERN.fullmatch(value):
+        raise ConfigValueError(
+            f"{label} must be a non-empty string of letters, digits, '_' and '-' (it becomes "
+            f"a folder name), got {value!r}"
+        )
 
 
 def register_configs() -> None:
@@ -141,3 +185,22 @@ def register_configs() -> None:
     store.store(group="logger", name="logger_schema", node=LoggerConfig)
     if not OmegaConf.has_resolver("variant"):
         OmegaConf.register_new_resolver("variant", folder_variant)
+    if not OmegaConf.has_resolver("checked"):
+        OmegaConf.register_new_resolver("checked", check_before_folders)
+
+
+def check_before_folders(*, _root_: DictConfig) -> str:
+    """`${checked:}` in conf/config.yaml's run and sweep folders: validate the whole task
+    config (every field, the memory estimate) when Hydra first resolves the job's folder,
+    which is before it creates any folder. Resolves to ""; a refused config ends the
+    program (`conf.checks.refuse`) so `out_dir=` or `env.name=../x` leaves nothing behind."""
+    from conf.resources import check_memory
+
+    task = OmegaConf.masked_copy(_root_, [key for key in _root_ if key != "hydra"])
+    try:
+        typed = TrainConfig(**OmegaConf.to_object(task))  # sections are typed already
+        typed.validate()
+        check_memory(typed, copies=max(len(typed.seeds), 1))
+    except (ConfigError, ConfigValueError) as error:
+        refuse(error)
+    return ""

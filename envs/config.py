@@ -13,6 +13,7 @@ import re
 from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
+from typing import ClassVar
 
 import torch
 
@@ -28,6 +29,11 @@ CORNER_COLUMNS = 12
 CORNER_SPACING = 4.0
 CORNER_MARGIN = 2.0
 DEFAULT_TARGETS_FILE = "paper_targets.csv"
+# float32 has 24 significant bits: a coordinate of size L is rounded to about L * 2**-24.
+# A map at most POSITION_RESOLUTION * speed wide keeps that below speed / 2**11 (a
+# step is resolved to a part in two thousand). On a far larger map every displacement
+# rounds away (width 1e9: each move becomes 0.0) and the run computes nonsense.
+POSITION_RESOLUTION = 2.0**13
 
 
 class ConfigError(ValueError):
@@ -95,6 +101,9 @@ class EnvConfig:
     r_col: float = 10.0
     """Base penalty per colliding UAV per step."""
 
+    FILE_FIELDS: ClassVar[tuple[str, ...]] = ("targets_file",)
+    """Fields that name a file the env reads: its contents are part of a run's identity."""
+
     def validate(self) -> None:
         """Raise ConfigError naming the first bad field and the allowed values."""
         if not isinstance(self.n_uavs, int) or isinstance(self.n_uavs, bool) or self.n_uavs < 1:
@@ -109,6 +118,14 @@ class EnvConfig:
             value = getattr(self, name)
             if not isinstance(value, int | float) or not math.isfinite(value):
                 raise ConfigError(f"{name} must be a finite number, got {value!r}")
+        largest = POSITION_RESOLUTION * self.speed
+        if max(self.width, self.height) > largest:
+            raise ConfigError(
+                f"width and height must be at most {POSITION_RESOLUTION:g} x speed "
+                f"(= {largest:g} for speed={self.speed:g}): on a larger map float32 positions "
+                f"cannot resolve one step, got width={self.width!r}, height={self.height!r}; "
+                "use a smaller map or a larger speed"
+            )
         if self.spawn not in SPAWN_MODES:
             raise ConfigError(f"spawn must be one of {SPAWN_MODES}, got {self.spawn!r}")
         if self.obs not in OBS_PRESETS:

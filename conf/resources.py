@@ -1,0 +1,146 @@
+"""The memory a run will need, estimated from its config before anything is allocated.
+
+A config can be valid field by field and still take the machine down: 500 UAVs hold
+500 observations of 2,500 values each per frame (5 MB), and a run keeps thousands of
+frames at once (a collected batch, an evaluation rollout, the replay buffer), so it was
+killed by the out-of-memory killer at 23.7 GB after a minute. `check_memory` refuses such
+a config at once, naming the fields that drive the estimate.
+
+The estimate counts the per-frame tensors that dominate (observations, next
+observations, the global state, per-UAV keys, GRU hidden states) times the frames
+each part holds at its peak, with the copies TorchRL makes there, calibrated on measured
+peak resident memory (README "Bad input"): an evaluation rollout holds its steps as a
+list and then stacked (x2, each with next), a collected batch lives in the collector's
+buffer, its output and the replay selection (x3, each with next). The replay buffer is
+counted only as far as the run can fill it: its storage is allocated lazily and pages
+become resident as they are written.
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from conf.checks import ConfigValueError
+
+FLOAT_BYTES = 4
+BASE_BYTES = 1100 * 2**20
+"""Python, torch, torchrl, Hydra and the networks: the measured peak of a 3-UAV smoke run."""
+EVAL_COPIES = 4  # steps listed then stacked, observation and next observation each
+COLLECT_COPIES = 6  # collector buffer, its output, the replay selection; obs and next each
+PAIRWISE_TEMPORARIES = 12  # [B, n, n] distances, offsets (x2), masks of the repulsion
+SAMPLE_COPIES = 4  # a sampled batch and the loss's views of it, obs and next obs
+
+
+class ResourceError(ConfigValueError):
+    """A config whose run would need more memory than the machine has."""
+
+
+@dataclass(frozen=True)
+class MemoryEstimate:
+    """Bytes per part of a run at its peak, each part named by the fields that drive it."""
+
+    frame_bytes: int
+    obs_dim: int
+    parts: dict[str, int]
+
+    @property
+    def total(self) -> int:
+        return sum(self.parts.values())
+
+
+def gib(n_bytes: float) -> str:
+    return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
+
+
+def estimate_memory(cfg: Any, copies: int = 1) -> MemoryEstimate:
+    """The peak memory of `copies` runs of `cfg` (a `TrainConfig`) side by side."""
+    from envs.dynamics import observation_dim  # torch only when a config is checked
+
+    env, budget, algo = cfg.env, cfg.budget, cfg.algo
+    n, t_limit = env.n_uavs, env.t_limit
+    n_targets = len(env.load_targets()[0])
+    obs_dim = observation_dim(env, n_targets)
+    hidden = getattr(algo, "rnn_hidden", 0)
+    # Per frame: observation + per-UAV keys (action, rewards, flags, action values) +
+    # recurrent hidden state + global state; "next" copies are counted by the *_COPIES.
+    per_frame = n * (obs_dim + 8 + hidden) + 4 * n + 3 * n_targets
+    frame_bytes = FLOAT_BYTES * per_frame
+    parts = {
+        f"evaluation (budget.eval_episodes={budget.eval_episodes} x env.t_limit={t_limit} frames)": (
+            EVAL_COPIES * budget.eval_episodes * t_limit * frame_bytes
+        ),
+        f"collection (budget.num_envs={budget.num_envs} x env.t_limit={t_limit} frames)": (
+            COLLECT_COPIES * budget.num_envs * t_limit * frame_bytes
+        ),
+        f"pairwise terms (budget.num_envs x env.n_uavs={n} squared)": (
+            PAIRWISE_TEMPORARIES * FLOAT_BYTES * max(budget.num_envs, budget.eval_episodes) * n * n
+        ),
+    }
+    if hasattr(algo, "buffer_episodes"):
+        stored = min(algo.buffer_episodes * t_limit, budget.total_frames)
+        label = f"replay buffer (min(algo.buffer_episodes x env.t_limit, budget.total_frames) = {stored} frames)"
+        sampled = algo.batch_episodes * t_limit
+        parts[label] = 2 * stored * frame_bytes
+        parts[f"sampled batches (algo.batch_episodes={algo.batch_episodes} episodes)"] = (
+            SAMPLE_COPIES * sampled * frame_bytes
+        )
+    parts = {label: copies * size for label, size in parts.items()}
+    if copies > 1:
+        parts = {f"{label} x {copies} seeds": size for label, size in parts.items()}
+    parts["interpreter and libraries"] = BASE_BYTES
+    return MemoryEstimate(frame_bytes=frame_bytes, obs_dim=obs_dim, parts=parts)
+
+
+def available_memory(device: str = "cpu") -> int | None:
+    """Bytes this process can still use: free GPU memory on CUDA; on CPU the kernel's
+    MemAvailable, capped by a cgroup v2 limit; None when the platform does not say."""
+    if str(device).startswith("cuda"):
+        import torch
+
+        if torch.cuda.is_available():
+            return torch.cuda.mem_get_info(torch.device(device))[0]
+        return None
+    found = None
+    try:
+        for line in Path("/proc/meminfo").read_text().splitlines():
+            if line.startswith("MemAvailable:"):
+                found = int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        try:
+            found = os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE")
+        except (ValueError, OSError, AttributeError):
+            found = None
+    try:
+        limit = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        used = int(Path("/sys/fs/cgroup/memory.current").read_text())
+        if limit != "max":
+            room = int(limit) - used
+            found = room if found is None else min(found, room)
+    except (OSError, ValueError):
+        pass
+    return found
+
+
+def check_memory(cfg: Any, copies: int = 1, available: int | None = None) -> MemoryEstimate:
+    """Raise `ResourceError` if `copies` runs of `cfg` would need more memory than is
+    available (`available_memory` by default); return the estimate otherwise."""
+    estimate = estimate_memory(cfg, copies)
+    room = available_memory(cfg.device) if available is None else available
+    # On CUDA the frames live on the GPU; the interpreter stays in host memory.
+    needed = estimate.total - (BASE_BYTES if str(cfg.device).startswith("cuda") else 0)
+    if room is None or needed <= room:
+        return estimate
+    parts = ", ".join(f"{label} {gib(size)}" for label, size in estimate.parts.items())
+    per_frame = (
+        f"one frame holds env.n_uavs={cfg.env.n_uavs} observations of {estimate.obs_dim} "
+        f"values ({gib(estimate.frame_bytes)})"
+    )
+    raise ResourceError(
+        f"the run would need about {gib(estimate.total)} of memory but {cfg.device} has "
+        f"{gib(room)} available: {per_frame}; {parts}. Reduce env.n_uavs, budget.num_envs, "
+        "budget.eval_episodes or algo.buffer_episodes, or use env.obs=local (observations "
+        "of 5 values)" + (f", or train fewer than {copies} seeds at once" if copies > 1 else "")
+    )
