@@ -7,6 +7,7 @@ components, counters, evaluations and checkpoints, on its own random stream.
 from __future__ import annotations
 
 import contextlib
+import json
 import math
 import time
 from collections.abc import Iterator, Sequence
@@ -48,7 +49,8 @@ from algos.run_folder import (
     write_csv,
 )
 from algos.training_log import make_logger
-from conf.run_identity import fingerprint
+from conf.resources import check_memory
+from conf.run_identity import INPUTS_KEY, fingerprint, input_digests
 from conf.schema import TrainConfig
 
 
@@ -59,20 +61,43 @@ class Cell:
     cells trained side by side draw exactly what each would draw alone.
     """
 
-    def __init__(self, cfg: TrainConfig, run_path):
+    def __init__(self, cfg: TrainConfig, run_path, memory_copies: int = 1):
         cfg.validate()
+        check_memory(cfg, copies=memory_copies)  # before anything is allocated
         self.cfg = cfg
         self.device = resolve_device(cfg.device)
         self.run = RunFolder(run_path)
         self.config = OmegaConf.to_container(OmegaConf.structured(cfg))
+        # The contents of every file the config names are part of what the run is.
+        if inputs := input_digests(cfg.input_files()):
+            self.config[INPUTS_KEY] = inputs
         self.fingerprint = fingerprint(self.config)
-        moved = self.run.claim(self.config, overwrite=cfg.overwrite)
-        if moved is not None:
-            print(f"[overwrite] moved the old run to {moved}")
-        self.finished = self.run.finished_summary()
+        self.run.lock()  # released by release(); by the kernel if this process dies
+        try:
+            moved = self.run.claim(self.config, overwrite=cfg.overwrite)
+            if moved is not None:
+                print(f"[overwrite] moved the old run to {moved}")
+                self.run.unlock()  # the lock moved aside with the old folder
+                self.run.lock()
+            self.finished = self.run.finished_summary()
+        except BaseException:
+            self.run.unlock()
+            raise
         if self.finished is not None:
             print(f"[skip] {self.run.path} already finished")
+            self.run.unlock()
+        elif self.run.summary.is_file() and (problem := self._incomplete()) is not None:
+            print(f"[incomplete] {self.run.path}: {problem}; the run is resumed (or re-trained)")
         self._rng_state: dict[str, torch.Tensor] = {}
+
+    def _incomplete(self) -> str | None:
+        """Why a summary that says finished does not count (its CSVs fall short)."""
+        summary = json.loads(self.run.summary.read_text())
+        return self.run.incomplete(summary) if summary.get("status") == "finished" else None
+
+    def release(self) -> None:
+        """Let another process train this folder (idempotent)."""
+        self.run.unlock()
 
     # -- the cell's own random stream ----------------------------------------------------
     def _get_rng(self) -> dict[str, torch.Tensor]:
@@ -101,7 +126,7 @@ class Cell:
         cfg, device = self.cfg, self.device
         if cfg.threads > 0:
             torch.set_num_threads(cfg.threads)
-        self.run.path.mkdir(parents=True, exist_ok=True)
+        self.run.take_over()
         atomic_write_text(self.run.config, OmegaConf.to_yaml(self.config))
         outer = self._get_rng()
         torch.manual_seed(cfg.seed)
@@ -109,6 +134,13 @@ class Cell:
         self._set_rng(outer)
         with self.rng():
             self._build(cfg, device)
+        collected = self.n_batches * self.frames_per_batch
+        if collected != cfg.budget.total_frames and self.state["frames"] == 0:
+            print(
+                f"[budget] budget.total_frames={cfg.budget.total_frames} is not a whole number "
+                f"of batches (budget.num_envs x env.t_limit = {self.frames_per_batch} frames): "
+                f"the run collects {self.n_batches} batches = {collected} frames"
+            )
         self.bar = tqdm(
             total=self.n_batches * self.frames_per_batch,
             initial=self.state["frames"],
@@ -144,7 +176,7 @@ class Cell:
             "batches": 0, "frames": 0, "episodes": 0, "updates": 0, "wall_time_s": 0.0,
             "update_credit": 0.0, "eval_rows": [], "train_rows": [], "next_eval": 0,
         }  # fmt: skip
-        checkpoint = self.resumed = self.run.load_checkpoint()
+        checkpoint = self.run.load_checkpoint()
         if checkpoint is not None:
             self.state = checkpoint["counters"]
             if algo.learns:
@@ -152,6 +184,9 @@ class Cell:
                 self.optimizer.load_state_dict(checkpoint["optimizer"])
                 self.target_updater.counter = checkpoint.get("target_counter", 0)
             buffer_restore(self.buffer, checkpoint["buffer"])
+            # The CSVs on disk may run past the checkpoint (written just before a crash
+            # stopped its write): from here on they are exactly what it covers.
+            self._write_csvs()
             print(f"[resume] {self.run.path} from frame {self.state['frames']}")
         self.remaining = self.n_batches - self.state["batches"]
         self.collector = make_collector(env, policy, self.frames_per_batch, self.remaining, device)
@@ -263,8 +298,15 @@ class Cell:
                 {"frames": state["frames"], "loss": self.loss_module.state_dict()}
             )
 
+    def _write_csvs(self) -> None:
+        write_csv(self.run.eval_csv, EVAL_COLUMNS, self.state["eval_rows"])
+        write_csv(self.run.train_csv, TRAIN_COLUMNS, self.state["train_rows"])
+
     def _save_checkpoint(self) -> None:
+        """The CSVs first, then the checkpoint that covers them: a crash between the two
+        leaves CSVs ahead of the checkpoint, which the resume rewrites."""
         learns = self.algo.learns
+        self._write_csvs()
         self.run.save_checkpoint(
             {
                 "counters": self.state,
@@ -278,8 +320,6 @@ class Cell:
                 },
             }
         )
-        write_csv(self.run.eval_csv, EVAL_COLUMNS, self.state["eval_rows"])
-        write_csv(self.run.train_csv, TRAIN_COLUMNS, self.state["train_rows"])
 
     # -- the end ---------------------------------------------------------------------------
     def close(self) -> None:
@@ -287,11 +327,14 @@ class Cell:
         self.collector.shutdown()
 
     def finish(self) -> dict[str, Any]:
-        """Close, write the summary (and the logger's video); return the summary."""
+        """Close, write the summary (and the logger's video); return the summary.
+
+        The last batch's `record` checkpointed; the CSVs are written once more from the
+        state, so the summary (the finished marker, written last) always has whole CSVs
+        under it, whatever a crash cut short before."""
         self.close()
         with self.rng():
-            if self.resumed is None and self.remaining <= 0:
-                self._save_checkpoint()
+            self._write_csvs()
             if self.logger.wants_video:  # the final policy's first evaluation episode
                 cfg = self.cfg
                 label = f"{cfg.algo.name}, {cfg.env.name}, n={cfg.env.n_uavs}, seed {cfg.seed}"
@@ -300,8 +343,11 @@ class Cell:
                 )
                 self.logger.log_video(frames, step=self.state["frames"])
         summary = make_summary(self.cfg, self.state, self.device, self.fingerprint)
+        if INPUTS_KEY in self.config:
+            summary[INPUTS_KEY] = self.config[INPUTS_KEY]
         self.run.write_summary(summary)
         self.logger.finish()
+        self.release()
         return summary
 
     def fail(self, error: Exception) -> DivergenceError:
@@ -310,11 +356,11 @@ class Cell:
         evaluation); the last checkpoint stays as it was, before the divergence."""
         state = self.state
         reason = f"{error} at update {state['updates'] + 1} (frame {state['frames']})"
-        write_csv(self.run.eval_csv, EVAL_COLUMNS, state["eval_rows"])
-        write_csv(self.run.train_csv, TRAIN_COLUMNS, state["train_rows"])
+        self._write_csvs()
         summary = make_summary(self.cfg, state, self.device, self.fingerprint)
         self.run.write_summary({**summary, "status": "failed", "reason": reason})
         self.close()
+        self.release()
         return DivergenceError(f"run {self.run.path} diverged: {reason}")
 
 
@@ -331,6 +377,8 @@ def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> d
         "seed": cfg.seed,
         "budget": cfg.budget.name,
         "frames": state["frames"],
+        "evaluations": len(rows),
+        "batches": len(state["train_rows"]),
         "episodes": state["episodes"],
         "updates": state["updates"],
         "wall_time_s": round(state["wall_time_s"], 3),

@@ -14,18 +14,28 @@ A folder belongs to the config recorded in its config.yaml: asking it for anothe
 (`claim`) fails naming every differing key, unless `overwrite` moves the old folder aside.
 
 Every file is written to a temporary sibling and renamed, so a crash never leaves a
-half-written file and never loses what was already finished.
+half-written file and never loses what was already finished. The files are committed in
+an order that keeps the folder consistent at every instant: the CSVs, then the
+checkpoint that covers them, then summary.json, which marks the run finished. A resume
+rewrites the CSVs from the checkpoint, and a summary whose eval.csv / train.csv do not
+reach its frames (`incomplete`) does not count as finished. One process at a time trains
+a folder (`lock`): the kernel releases the lock when its holder exits or dies, so a
+crashed run's lock is taken over by the next one.
 """
 
 from __future__ import annotations
 
 import csv
+import fcntl
 import io
 import json
 import os
+import pickle
 import platform
 import re
+import socket
 import tempfile
+import zipfile
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -33,8 +43,8 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 
+from conf.run_identity import ABSENT, claim_folder
 from conf.run_identity import RunConfigMismatch as RunConfigMismatch  # raised by claim()
-from conf.run_identity import claim_folder
 from envs.uav_search import EPISODE_METRICS
 
 METRICS = EPISODE_METRICS
@@ -43,6 +53,18 @@ EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
 TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
 LAST_EVALS = 5
 """A run's score (SPEC §7): the mean targets found over its last this-many evaluations."""
+
+
+LOCK_NAME = ".lock"
+TEMPORARY_GLOB = ".*.tmp"
+
+
+class CorruptRunFolder(ValueError):
+    """A run-folder file that cannot be read; the message names it and the next step."""
+
+
+class RunFolderBusy(RuntimeError):
+    """Another process is training this run folder right now."""
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -131,6 +153,46 @@ class RunFolder:
         self.checkpoint = self.path / "checkpoint.pt"
         self.best_policy = self.path / "best_policy.pt"
 
+    def lock(self) -> None:
+        """Become the one process training this folder, or raise `RunFolderBusy`.
+
+        An exclusive `flock` on `.lock`, held until `unlock` or this process's exit (the
+        kernel drops it when the process dies, so a crash leaves no stale lock). Only
+        opens `.lock`: a finished run that is skipped stays untouched.
+        """
+        self.path.mkdir(parents=True, exist_ok=True)
+        handle = (self.path / LOCK_NAME).open("a+")
+        try:
+            fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            handle.seek(0)
+            holder = handle.read().strip() or "unknown"
+            handle.close()
+            raise RunFolderBusy(
+                f"run folder {self.path} is being trained by another process ({holder}; "
+                f"lock {self.path / LOCK_NAME}); wait for it to finish (a finished run is "
+                "then skipped) or stop it (a rerun resumes from its checkpoint)"
+            ) from None
+        self._lock_handle = handle
+
+    def take_over(self) -> None:
+        """About to write (under `lock`): say who holds the lock, for the message a second
+        process prints, and remove the temporary files of writes a crash cut short."""
+        handle = self._lock_handle
+        handle.seek(0)
+        handle.truncate()
+        handle.write(f"pid {os.getpid()} on {socket.gethostname()}\n")
+        handle.flush()
+        for stale in self.path.glob(TEMPORARY_GLOB):
+            stale.unlink(missing_ok=True)
+
+    def unlock(self) -> None:
+        handle = getattr(self, "_lock_handle", None)
+        if handle is not None:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+            handle.close()
+            self._lock_handle = None
+
     def claim(self, config: dict[str, Any], overwrite: bool = False) -> Path | None:
         """Make this folder the home of a run of `config` (a plain nested dict).
 
@@ -143,21 +205,76 @@ class RunFolder:
             (self.path / name).exists() for name in ("config.yaml", "summary.json", "checkpoint.pt")
         ):
             return None
-        recorded = (
-            OmegaConf.to_container(OmegaConf.load(self.config)) if self.config.is_file() else {}
-        )
         remedy = (
             "Use another out_dir (or hydra.run.dir), or pass overwrite=true to move the old "
             "folder aside (it is renamed, never deleted)."
         )
+        try:
+            recorded = self.recorded_config(remedy)
+        except CorruptRunFolder:
+            if not overwrite:
+                raise
+            recorded = {ABSENT: ABSENT}  # unreadable: differs from any config, moved aside
         return claim_folder(self.path, recorded, config, overwrite, remedy)
 
+    def recorded_config(self, remedy: str) -> dict[str, Any]:
+        """config.yaml as a plain dict; `CorruptRunFolder` if it is missing or unreadable
+        while the folder holds outputs (nothing then says which config made them)."""
+        if not self.config.is_file():
+            raise CorruptRunFolder(
+                f"run folder {self.path} holds outputs but no config.yaml, so nothing says "
+                f"which config made them. {remedy}"
+            )
+        try:
+            recorded = OmegaConf.to_container(OmegaConf.load(self.config))
+        except Exception as error:  # a YAML or OmegaConf error of any kind
+            raise CorruptRunFolder(
+                f"{self.config} cannot be read ({type(error).__name__}: {error}). {remedy}"
+            ) from error
+        if not isinstance(recorded, dict):
+            raise CorruptRunFolder(f"{self.config} is not a mapping of config keys. {remedy}")
+        return recorded
+
     def finished_summary(self) -> dict[str, Any] | None:
-        """The summary of a finished run, or None if the run has not finished."""
+        """The summary of a finished run, or None if the run has not finished.
+
+        A garbled summary.json raises `CorruptRunFolder` naming it. A summary whose CSVs do
+        not reach it (`incomplete`) is not finished: the caller resumes the run.
+        """
         if not self.summary.is_file():
             return None
-        summary = json.loads(self.summary.read_text())
-        return summary if summary.get("status") == "finished" else None
+        try:
+            summary = json.loads(self.summary.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise CorruptRunFolder(
+                f"{self.summary} is not valid JSON ({error}); delete it and rerun: the run "
+                "resumes from its checkpoint (or re-trains without one)"
+            ) from error
+        if not isinstance(summary, dict) or summary.get("status") != "finished":
+            return None
+        return summary if self.incomplete(summary) is None else None
+
+    def incomplete(self, summary: dict[str, Any]) -> str | None:
+        """Why a "finished" summary is not backed by whole CSVs, or None if it is.
+
+        eval.csv and train.csv must end at the summary's frames (the last evaluation and
+        the last batch are both at the final frame), and hold as many rows as it says
+        where it says (summaries written before `evaluations` / `batches` existed do not).
+        """
+        for path, count_key in ((self.eval_csv, "evaluations"), (self.train_csv, "batches")):
+            frames = csv_frames(path)
+            if frames is None:
+                return f"{path.name} is missing or unreadable"
+            if not frames or frames[-1] != summary.get("frames"):
+                last = frames[-1] if frames else "no rows"
+                return (
+                    f"{path.name} ends at frame {last} but summary.json says the run "
+                    f"finished at frame {summary.get('frames')}"
+                )
+            expected = summary.get(count_key)
+            if expected is not None and len(frames) != expected:
+                return f"{path.name} has {len(frames)} rows, summary.json says {expected}"
+        return None
 
     def score(self, last: int = LAST_EVALS) -> float:
         """Mean targets found over the last `last` evaluations in eval.csv (SPEC §7)."""
@@ -185,4 +302,19 @@ class RunFolder:
     def load_checkpoint(self) -> dict[str, Any] | None:
         if not self.checkpoint.is_file():
             return None
-        return torch.load(self.checkpoint, map_location="cpu", weights_only=False)
+        try:
+            return torch.load(self.checkpoint, map_location="cpu", weights_only=False)
+        except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile) as e:
+            raise CorruptRunFolder(
+                f"{self.checkpoint} cannot be read ({type(e).__name__}: {e}); delete it and "
+                "rerun to re-train the run from the start"
+            ) from e
+
+
+def csv_frames(path: Path) -> list[int] | None:
+    """The `frames` column of a run CSV, or None if the file is missing or unreadable."""
+    try:
+        with path.open(newline="") as handle:
+            return [int(float(row["frames"])) for row in csv.DictReader(handle)]
+    except (OSError, KeyError, ValueError, TypeError, csv.Error, UnicodeDecodeError):
+        return None

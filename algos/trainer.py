@@ -42,18 +42,22 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
         cell = Cell(cfg, run_path)
         if cell.finished is not None:
             return cell.finished
-        cell.start()
-        for _ in range(cell.remaining):
-            cell.collect()
-            start = time.perf_counter()
-            losses = [cell.update() for _ in range(cell.updates_due())]
-            cell.record(losses, time.perf_counter() - start, guard)
-            if guard.requested:  # even after the last batch: the rerun writes the summary
-                cell.close()
-                guard.stop(
-                    f"checkpoint at frame {cell.state['frames']} in {cell.run.path}; rerun to resume"
-                )
-        return cell.finish()
+        try:
+            cell.start()
+            for _ in range(cell.remaining):
+                cell.collect()
+                start = time.perf_counter()
+                losses = [cell.update() for _ in range(cell.updates_due())]
+                cell.record(losses, time.perf_counter() - start, guard)
+                if guard.requested:  # even after the last batch: the rerun writes the summary
+                    cell.close()
+                    guard.stop(
+                        f"checkpoint at frame {cell.state['frames']} in {cell.run.path}; "
+                        "rerun to resume"
+                    )
+            return cell.finish()
+        finally:
+            cell.release()
 
 
 def train_seeds(cfg: TrainConfig, run_paths: dict[int, Any]) -> dict[int, dict[str, Any]]:
@@ -64,67 +68,80 @@ def train_seeds(cfg: TrainConfig, run_paths: dict[int, Any]) -> dict[int, dict[s
     diverges is marked failed and leaves the stack; the others go on, and a
     `DivergenceError` naming the failed runs is raised at the end.
     """
-    summaries, failures = {}, []
-    with PreemptionGuard() as guard:
-        cells = {}
-        for seed, path in run_paths.items():
-            cell = Cell(dataclasses.replace(cfg, seed=seed, seeds=[]), path)
-            if cell.finished is not None:
-                summaries[seed] = cell.finished
-            else:
-                cell.start()
-                cells[seed] = cell
-        if len({cell.state["batches"] for cell in cells.values()}) > 1:
-            print("[seeds] resumed seeds are at different points: training them one by one")
-            for seed, cell in cells.items():
-                cell.close()
-                summaries[seed] = train(
-                    dataclasses.replace(cfg, seed=seed, seeds=[]), cell.run.path
-                )
-            return summaries
-        active = list(cells.values())
-        stack = _stack(active)
-        for _ in range(active[0].remaining if active else 0):
-            for cell in active:
-                cell.collect()
-            start = time.perf_counter()
-            losses: dict[Cell, list[float]] = {cell: [] for cell in active}
-            due = {cell.updates_due() for cell in active}  # the same credit for every seed
-            assert len(due) <= 1, due
-            for _ in range(due.pop() if due else 0):
-                batches = [cell.sample() for cell in active]
-                try:
-                    step_losses = stack.step(_stacked(batches))
-                except SeedsDiverged as diverged:
-                    failures += _drop_failed(stack, active, diverged)
-                    keep = [i for i in range(len(active)) if i not in diverged.seeds]
-                    active, batches = [active[i] for i in keep], [batches[i] for i in keep]
-                    stack = _stack(active)
-                    if not active:
-                        break
-                    step_losses = stack.step(_stacked(batches))
-                for cell, value in zip(active, step_losses, strict=True):
-                    cell.state["updates"] += 1
-                    losses[cell].append(value)
-            update_time = (time.perf_counter() - start) / max(len(active), 1)
-            for index, cell in enumerate(active):
-                if stack is not None:
-                    stack.export(index, cell.loss_module, cell.optimizer, cell.target_updater)
-                cell.record(losses[cell], update_time, guard)
-            if guard.requested:
-                for cell in active:
-                    cell.checkpoint_now()
+    summaries: dict[int, dict[str, Any]] = {}
+    cells: dict[int, Cell] = {}
+    try:
+        with PreemptionGuard() as guard:
+            for seed, path in run_paths.items():
+                cell = Cell(dataclasses.replace(cfg, seed=seed, seeds=[]), path, len(run_paths))
+                if cell.finished is not None:
+                    summaries[seed] = cell.finished
+                else:
+                    cells[seed] = cell
+                    cell.start()
+            if len({cell.state["batches"] for cell in cells.values()}) > 1:
+                print("[seeds] resumed seeds are at different points: training them one by one")
+                for seed, cell in cells.items():
                     cell.close()
-                where = ", ".join(str(cell.run.path) for cell in active)
-                guard.stop(
-                    f"checkpoint at frame {active[0].state['frames']} in {where}; rerun to resume"
-                )
-        for seed, cell in cells.items():
-            if cell in active:
-                summaries[seed] = cell.finish()
+                    cell.release()
+                    summaries[seed] = train(
+                        dataclasses.replace(cfg, seed=seed, seeds=[]), cell.run.path
+                    )
+                return summaries
+            _train_side_by_side(cells, summaries, guard)
+    finally:
+        for cell in cells.values():
+            cell.release()
+    return summaries
+
+
+def _train_side_by_side(
+    cells: dict[int, Cell], summaries: dict[int, Any], guard: PreemptionGuard
+) -> None:
+    """The cells' batches in lockstep, their updates as one vmapped update."""
+    failures = []
+    active = list(cells.values())
+    stack = _stack(active)
+    for _ in range(active[0].remaining if active else 0):
+        for cell in active:
+            cell.collect()
+        start = time.perf_counter()
+        losses: dict[Cell, list[float]] = {cell: [] for cell in active}
+        due = {cell.updates_due() for cell in active}  # the same credit for every seed
+        assert len(due) <= 1, due
+        for _ in range(due.pop() if due else 0):
+            batches = [cell.sample() for cell in active]
+            try:
+                step_losses = stack.step(_stacked(batches))
+            except SeedsDiverged as diverged:
+                failures += _drop_failed(stack, active, diverged)
+                keep = [i for i in range(len(active)) if i not in diverged.seeds]
+                active, batches = [active[i] for i in keep], [batches[i] for i in keep]
+                stack = _stack(active)
+                if not active:
+                    break
+                step_losses = stack.step(_stacked(batches))
+            for cell, value in zip(active, step_losses, strict=True):
+                cell.state["updates"] += 1
+                losses[cell].append(value)
+        update_time = (time.perf_counter() - start) / max(len(active), 1)
+        for index, cell in enumerate(active):
+            if stack is not None:
+                stack.export(index, cell.loss_module, cell.optimizer, cell.target_updater)
+            cell.record(losses[cell], update_time, guard)
+        if guard.requested:
+            for cell in active:
+                cell.checkpoint_now()
+                cell.close()
+            where = ", ".join(str(cell.run.path) for cell in active)
+            guard.stop(
+                f"checkpoint at frame {active[0].state['frames']} in {where}; rerun to resume"
+            )
+    for seed, cell in cells.items():
+        if cell in active:
+            summaries[seed] = cell.finish()
     if failures:
         raise DivergenceError(f"runs diverged: {', '.join(map(str, failures))}")
-    return summaries
 
 
 def _stack(cells: list[Cell]) -> StackedUpdate | None:

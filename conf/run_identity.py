@@ -7,6 +7,14 @@ bit-exact checkpoint is written, and the labels `env.name` / `budget.name` (a la
 names a config; it does not change one). Two runs are the same experiment exactly when
 their configs agree outside those keys; a cell (all seeds of one algorithm, scenario and
 UAV count) is consistent when its runs share one `fingerprint` (the same, minus seed).
+
+A config's values are not all of its identity: a file it names (the targets file) can
+change under the same path. `input_digests` hashes the contents of every such file, and
+the run records them under `inputs` in config.yaml and summary.json, so a changed file is
+a difference like any other key ("inputs.env.targets_file") and changes the fingerprint.
+A config that names no file records no `inputs` (the shipped default targets file is
+identified by the package version), so runs recorded before this key existed keep their
+identity.
 """
 
 from __future__ import annotations
@@ -40,6 +48,22 @@ VARIANT_GROUPS = ("budget", "env", "algo")
 
 MAX_VARIANT_CHARS = 96
 ABSENT = "<absent>"
+INPUTS_KEY = "inputs"
+"""Top-level config key of the digests of the files the config names (`input_digests`)."""
+
+
+def file_digest(path: str | Path) -> str:
+    """ "sha256:<hex>" of a file's bytes."""
+    digest = hashlib.sha256()
+    with Path(path).expanduser().open("rb") as handle:
+        for block in iter(lambda: handle.read(1 << 20), b""):
+            digest.update(block)
+    return f"sha256:{digest.hexdigest()}"
+
+
+def input_digests(files: Mapping[str, str]) -> dict[str, str]:
+    """{dotted config key: digest} for every named file ({"env.targets_file": path})."""
+    return {key: file_digest(path) for key, path in sorted(files.items()) if path}
 
 
 def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -104,13 +128,21 @@ def claim_folder(
         aside = path.with_name(f"{path.name}.replaced-{time.strftime('%Y%m%d-%H%M%S')}")
         path.rename(aside)
         return aside
-    listed = "\n".join(
-        f"  {key}: recorded {_show(old)}, requested {_show(new)}" for key, old, new in differences
-    )
+    listed = "\n".join(_describe(key, old, new) for key, old, new in differences)
     raise RunConfigMismatch(
         f"run folder {path} holds a run of another config ({len(differences)} key(s) "
         f"differ):\n{listed}\n{remedy}"
     )
+
+
+def _describe(key: str, old: Any, new: Any) -> str:
+    prefix = f"{INPUTS_KEY}."
+    if key.startswith(prefix):  # the file a config key names changed under the same path
+        return (
+            f"  the contents of the file {key[len(prefix) :]} names: recorded {_show(old)}, "
+            f"now {_show(new)}"
+        )
+    return f"  {key}: recorded {_show(old)}, requested {_show(new)}"
 
 
 def fingerprint(config: Mapping[str, Any]) -> str:
