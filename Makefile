@@ -110,7 +110,8 @@ clean:
 # BenchMARL extra (README "BenchMARL"): its own venv, since BenchMARL 1.5.2 needs
 # torchrl < 0.12. Trains BM_ALGOS with BenchMARL at BM_FRAMES (a smoke budget, about a
 # minute per algorithm on 2 cores), runs our random policy and reference policies on the
-# same scenario, and reports them together. The BenchMARL venv never touches .venv.
+# same scenario at the same frames and evaluation schedule (the report refuses mixed
+# budgets), and reports them together. The BenchMARL venv never touches .venv.
 BM_VENV      := .venv-benchmarl
 BM_PY        := $(BM_VENV)/bin/python
 BM_LOCK      := benchmarl_task/requirements.lock
@@ -138,7 +139,8 @@ benchmarl: $(BM_STAMP) $(STAMP)
 	        --out $(BM_OUT) || exit 1; \
 	done
 	$(PY) -m benchmarks.train -m algo=$(BM_BASELINES) env=$(BM_SCENARIO) env.n_uavs=$(BM_UAVS) \
-	    seed=$(BM_SEED) budget=smoke threads=1 progress=false hydra.sweep.dir=$(BM_OUT) \
+	    seed=$(BM_SEED) budget=smoke budget.total_frames=$(BM_FRAMES) budget.eval_every=$(BM_EVAL) \
+	    threads=1 progress=false hydra.sweep.dir=$(BM_OUT) \
 	    'hydra.sweep.subdir=$${env.name}/$${algo.name}/n$${env.n_uavs}/seed$${seed}'
 	$(PY) -m benchmarks.report $(BM_OUT) --scenarios $(BM_SCENARIO) --n-uavs $(BM_UAVS) \
 	    --seeds $(BM_SEED) --algos $(subst $(comma),$(space),$(BM_BASELINES)) \

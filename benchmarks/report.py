@@ -3,6 +3,7 @@
     python -m benchmarks.report SWEEP_DIR [--out DIR] [--scenarios ...] [--algos ...]
                                 [--n-uavs ...] [--seeds ...] [--last-evals 5]
                                 [--reps 2000] [--focus podqn] [--absolute]
+                                [--mixed-budgets]
 
 Reads every run folder `SWEEP_DIR/<scenario>/<algo>/n<n_uavs>/seed<seed>/` (summary.json,
 eval.csv; see `benchmarks.sweep_runs`) and writes, each atomically:
@@ -36,7 +37,11 @@ of the `random` entry and of the best reference policy in the same scenario and 
 count (NaN when either is absent from the sweep, or when they are equal).
 
 The runs of one cell must share one config fingerprint; a cell that mixes configs
-raises `ReportError` naming two of its folders. The expected grid is scenarios found x
+raises `ReportError` naming two of its folders. All runs must share one budget, compared
+by what it is (frames collected and the frames of every evaluation), not by its label;
+`--mixed-budgets` accepts a mix on purpose. A finished run whose eval.csv / train.csv
+fall short of its summary's frames is corrupt. Nothing is written before these checks
+pass (missing.txt included). The expected grid is scenarios found x
 algorithms (the registry's, plus any other label found) x UAV counts ({3, 4, 5} plus any
 found) x every seed found. A corrupt run folder raises `CorruptRunError`; the CLI prints
 it and exits 2.
@@ -178,6 +183,35 @@ def check_fingerprints(runs: Sequence[FinishedRun]) -> None:
             )
 
 
+def budget_of(run: FinishedRun) -> tuple[int, tuple[int, ...]]:
+    """What a run's budget was, whatever its label: frames collected and when it was
+    evaluated (the evaluation schedule decides which evaluations the score averages)."""
+    return int(run.summary["frames"]), tuple(int(f) for f in run.curve["frames"])
+
+
+def _schedule(frames: tuple[int, ...]) -> str:
+    shown = ", ".join(map(str, frames[:4]))
+    return f"[{shown}{', ...' if len(frames) > 4 else ''}] ({len(frames)} evaluations)"
+
+
+def check_budgets(runs: Sequence[FinishedRun]) -> None:
+    """Refuse runs of different budgets in one report: frames and evaluation schedule are
+    compared, not the budget's label (`budget.name` is a label, `budget=tune
+    budget.name=smoke` is still 40,000 frames)."""
+    seen: dict[tuple[int, tuple[int, ...]], FinishedRun] = {}
+    for run in runs:
+        seen.setdefault(budget_of(run), run)
+    if len(seen) > 1:
+        listed = "; ".join(
+            f"{run.path} collected {frames} frames, evaluated at {_schedule(schedule)}"
+            for (frames, schedule), run in list(seen.items())[:3]
+        )
+        raise ReportError(
+            f"the sweep mixes {len(seen)} budgets: {listed}. Report them apart (--algos, "
+            "--scenarios, --n-uavs, --seeds) or pass --mixed-budgets to put them in one table"
+        )
+
+
 def _csv_bytes(frame: pd.DataFrame) -> bytes:
     """A frame as CSV (missing values as empty cells)."""
     return frame.to_csv(index=False, na_rep="").encode("utf-8")
@@ -241,15 +275,18 @@ def _select(
         print(line, file=sys.stderr)
     if not_finished:
         print(f"{len(not_finished)} of {len(grid)} expected runs not finished", file=sys.stderr)
-    header = (
-        f"# {len(not_finished)} of {len(grid)} expected runs not finished (status  run  reason)\n"
-    )
-    atomic_write_bytes(
-        out_dir / "missing.txt", (header + "".join(f"{x}\n" for x in not_finished)).encode()
-    )
     if not finished:
         raise ReportError(f"no finished runs under {sweep_dir} for the requested grid")
     return finished, not_finished, scenarios, n_uavs, algos
+
+
+def write_missing(out_dir: Path, not_finished: Sequence[str], expected: int) -> None:
+    """missing.txt: the expected runs that are not finished, with why."""
+    header = (
+        f"# {len(not_finished)} of {expected} expected runs not finished (status  run  reason)\n"
+    )
+    text = header + "".join(f"{line}\n" for line in not_finished)
+    atomic_write_bytes(out_dir / "missing.txt", text.encode())
 
 
 def build_report(
@@ -264,6 +301,7 @@ def build_report(
     reps: int = statistics.DEFAULT_REPS,
     focus: str = "podqn",
     absolute: bool = False,
+    mixed_budgets: bool = False,
 ) -> Report:
     """Read the sweep, write every output into `out_dir` (default: the sweep folder)."""
     from benchmarks import aggregate_plots, plots  # matplotlib once there is something to draw
@@ -274,9 +312,12 @@ def build_report(
         sweep_dir, out_dir, algos, n_uavs, seeds, scenarios
     )
     check_fingerprints(finished)
+    if mixed_budgets:
+        print("warning: --mixed-budgets: runs of different budgets share tables", file=sys.stderr)
+    else:
+        check_budgets(finished)
+    write_missing(out_dir, not_finished, len(finished) + len(not_finished))
     budgets = sorted({r.summary["budget"] for r in finished})
-    if len(budgets) > 1:
-        print(f"warning: the sweep mixes budgets {', '.join(budgets)}", file=sys.stderr)
     measured = None
     if absolute:
         from benchmarks import absolute_metric  # torch and the env only when asked for
@@ -367,6 +408,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--animations", action="store_true", help="also animations/<scenario>_<algo>_n<n>.gif"
     )
+    parser.add_argument(
+        "--mixed-budgets",
+        action="store_true",
+        help="put runs of different budgets (frames or evaluation schedule) in one table; "
+        "refused by default",
+    )
     args = parser.parse_args(argv)
     try:
         n_uavs, seeds = _split(args.n_uavs, int), _split(args.seeds, int)
@@ -384,6 +431,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             reps=args.reps,
             focus=args.focus,
             absolute=args.absolute,
+            mixed_budgets=args.mixed_budgets,
         )
     except ReportError as error:
         print(f"error: {error}", file=sys.stderr)

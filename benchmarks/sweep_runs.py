@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from algos.registry import base_name
-from algos.run_folder import EVAL_COLUMNS, METRICS
+from algos.run_folder import EVAL_COLUMNS, METRICS, RunFolder
 
 REQUIRED_VERSIONS = ("torch", "torchrl", "tensordict")
 _NUMBER = (int, float)
@@ -139,7 +139,15 @@ def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun | FailedRun
     if summary.get("status") != "finished":
         return PartialRun(key, run_dir, f"summary.json status is {summary.get('status')!r}")
     _validate_summary(run_dir, key, summary)
-    return FinishedRun(key, run_dir, summary, read_eval_curve(run_dir))
+    curve = read_eval_curve(run_dir)
+    problem = RunFolder(run_dir).incomplete(summary)
+    if problem is not None:
+        raise CorruptRunError(
+            run_dir,
+            f"{problem}: it was cut short after its summary was written, and its score would "
+            "be wrong; re-run the cell to repair it (it resumes from its checkpoint)",
+        )
+    return FinishedRun(key, run_dir, summary, curve)
 
 
 def _is_a(value: object, kind: type | tuple[type, ...]) -> bool:
