@@ -110,8 +110,13 @@ def paper_value(metric: str, n_uavs: int, algo: str) -> float | None:
 
 
 def display_name(label: str) -> str:
-    """Human-readable name of a registry entry or run label (`dqn@algo.lr=0.001`)."""
+    """Human-readable name of a registry entry or run label: `dqn@algo.lr=0.001` reads
+    `DQN [lr=0.001]` (an `algo.` key is the entry's own field, so its prefix is dropped;
+    other overrides such as `hparams=paper` stay as written)."""
     name, _, variant = label.partition("@")
     cls = ALGORITHMS.get(name)
     shown = cls.display_name if cls is not None else name
-    return f"{shown} [{variant}]" if variant else shown
+    if not variant:
+        return shown
+    fields = ",".join(part.removeprefix("algo.") for part in variant.split(","))
+    return f"{shown} [{fields}]"

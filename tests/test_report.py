@@ -522,7 +522,7 @@ def test_variant_labels_are_their_own_rows(tmp_path: Path) -> None:
     table = pd.read_csv(tmp_path / "table4.csv")
     assert table_cell(table, 3, "targets_found", "mean", "dqn@algo.lr=0.001") == 11.0
     assert table_cell(table, 3, "targets_found", "mean", "dqn") == 9.0
-    assert "| DQN [algo.lr=0.001] |" in result.markdown
+    assert "| DQN [lr=0.001] |" in result.markdown
 
 
 def test_a_metric_that_a_run_predates_reads_as_nan(tmp_path: Path) -> None:
