@@ -42,11 +42,16 @@ class Conv1dFeatures(nn.Module):
             nn.ReLU(),
             nn.Conv1d(channels, 1, kernel_size=3, stride=1, padding=1),
         )
-        self.out_features = (self.padded_dim - kernel_1) // stride_1 + 1
+        self.out_features = self.output_width(obs_dim, kernel_1, stride_1)
         self.as_matmul = False
         """Compute both convolutions as matmuls over unfolded windows (the same values to
         float tolerance): `algos.stacked` sets it, because under torch.vmap a convolution
         with per-seed weights becomes a slow grouped convolution, a matmul a batched one."""
+
+    @staticmethod
+    def output_width(obs_dim: int, kernel_1: int = 4, stride_1: int = 2) -> int:
+        """Features out of the stack for `obs_dim` inputs (conv2 keeps conv1's width)."""
+        return (max(obs_dim, kernel_1) - kernel_1) // stride_1 + 1
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
         lead = obs.shape[:-1]

@@ -1,0 +1,213 @@
+"""PODQN's ablations (SPEC §9): config fields, Table 1 by default, both update paths.
+
+The default network is compared with one built by hand from Table 1's layers, the way
+`PODQN.make_network` built it before the ablation fields existed: same modules, same
+parameter order, same random draws, so every committed PODQN result stands.
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+from torch import nn
+from torchrl.data import RandomSampler, SliceSampler
+from torchrl.modules import set_recurrent_mode
+from torchrl.objectives import DQNLoss
+
+from algos import components
+from algos.losses import RecurrentTDLoss, batch_tensors
+from algos.networks import Conv1dFeatures, DuelingHead, recurrent_qnet
+from algos.podqn import ABLATIONS, PODQN, PODQNConfig, ablation_labels, ablation_overrides
+from algos.stacked import StackedUpdate
+from benchmarks.paper_numbers import display_name
+from conf.checks import ConfigValueError
+from conf.run_identity import folder_variant
+from envs import UAVSearchEnv
+from tests.conftest import compose_config
+
+OBS = ("agents", "observation")
+ACTION_VALUE = ("agents", "action_value")
+
+
+def podqn(n_uavs: int = 3, num_envs: int = 4, **fields) -> PODQN:
+    env = UAVSearchEnv(num_envs=num_envs, n_uavs=n_uavs, seed=0)
+    return PODQN(PODQNConfig(**fields), env)
+
+
+def table_1_by_hand(obs_dim: int, hidden: int = 64):
+    """PODQN's network as `make_network` built it before the ablation fields."""
+    features = Conv1dFeatures(obs_dim)
+    pre = nn.Sequential(
+        features, nn.Linear(features.out_features, 16), nn.ReLU(), nn.Linear(16, 64), nn.ReLU()
+    )
+    post = nn.Sequential(nn.Linear(hidden, 64), nn.ReLU(), DuelingHead(64, 3))
+    return recurrent_qnet(pre, 64, hidden, post)
+
+
+@pytest.mark.parametrize("n_uavs", [3, 5])
+def test_the_default_network_is_table_1_built_by_hand_draw_for_draw(n_uavs):
+    algo = podqn(n_uavs)
+    torch.manual_seed(11)
+    built = algo.make_network()
+    after_built = torch.get_rng_state()
+    torch.manual_seed(11)
+    by_hand = table_1_by_hand(algo.obs_dim)
+    assert torch.equal(after_built, torch.get_rng_state()), "the same number of draws"
+    ours, theirs = built.state_dict(), by_hand.state_dict()
+    assert list(ours) == list(theirs)  # same parameters, created in the same order
+    for key in ours:
+        assert torch.equal(ours[key], theirs[key]), key
+    env = components.with_transforms(
+        UAVSearchEnv(num_envs=6, n_uavs=n_uavs, seed=3, spawn="random"), algo
+    )
+    with torch.no_grad():
+        rollout = env.rollout(60, break_when_any_done=False)  # random actions, 2 episodes
+        values = []
+        for net in (built, by_hand):
+            with set_recurrent_mode(True):
+                values.append(net(rollout.select(OBS, "is_init").clone()).get(ACTION_VALUE))
+    assert torch.equal(values[0], values[1])
+
+
+def test_defaults_keep_table_1_training_settings():
+    algo = podqn()
+    assert algo.recurrent and algo.double_dqn
+    loss = algo.make_loss(algo.make_actor())
+    assert isinstance(loss, RecurrentTDLoss) and loss.double_dqn
+    assert len(algo.env_transforms()) == 2  # is_init and the GRU's hidden state
+
+
+def modules_of(algo: PODQN) -> set[type]:
+    return {type(m) for m in algo.make_network().modules()}
+
+
+@settings(max_examples=16, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    front_end=st.sampled_from(["conv", "linear"]),
+    dueling=st.booleans(),
+    double=st.booleans(),
+    recurrent=st.booleans(),
+    n_uavs=st.integers(1, 5),
+)
+def test_each_field_switches_exactly_its_component(front_end, dueling, double, recurrent, n_uavs):
+    """Any combination composes: a component is present iff its field says so, and the
+    actor still gives every UAV an action from 3 action values."""
+    algo = podqn(n_uavs, front_end=front_end, dueling=dueling, double=double, recurrent=recurrent)
+    present = modules_of(algo)
+    assert (nn.Conv1d in present) == (front_end == "conv")
+    assert (DuelingHead in present) == dueling
+    assert (nn.GRU in present) == recurrent
+    assert algo.recurrent == recurrent and algo.double_dqn == double
+    loss = algo.make_loss(algo.make_actor())
+    assert loss.double_dqn == double
+    assert isinstance(loss, RecurrentTDLoss if recurrent else DQNLoss)
+    env = components.with_transforms(UAVSearchEnv(num_envs=2, n_uavs=n_uavs, seed=0), algo)
+    td = algo.make_actor()(env.reset())
+    assert td.get(("agents", "action")).shape == (2, n_uavs)
+    assert td.get(ACTION_VALUE).shape == (2, n_uavs, 3)
+
+
+def test_linear_front_end_is_one_linear_to_the_conv_stacks_width():
+    algo = podqn(3, front_end="linear")
+    first = algo.make_network()[0].module[0]
+    assert isinstance(first, nn.Linear)
+    assert (first.in_features, first.out_features) == (15, Conv1dFeatures(15).out_features)
+
+
+def test_non_recurrent_podqn_replaces_the_gru_by_a_linear_of_its_width():
+    default, ablated = podqn(), podqn(recurrent=False)
+    gru = next(m for m in default.make_network().modules() if isinstance(m, nn.GRU))
+    widths = [(m.in_features, m.out_features) for m in ablated.make_network().modules()
+              if isinstance(m, nn.Linear)]  # fmt: skip
+    assert (gru.input_size, gru.hidden_size) in widths
+    assert ablated.env_transforms() == []  # no hidden state, no episode-start flags
+
+
+@pytest.mark.parametrize(
+    ("field", "value", "allowed"),
+    [("front_end", "lstm", "['conv', 'linear']"), ("dueling", "yes", "[True, False]"),
+     ("double", 1, "[True, False]"), ("recurrent", None, "[True, False]")],
+)  # fmt: skip
+def test_a_bad_ablation_value_fails_naming_the_field_and_allowed_values(field, value, allowed):
+    with pytest.raises(ConfigValueError) as caught:
+        PODQNConfig(**{field: value}).validate()
+    assert f"algo.{field}" in str(caught.value) and allowed in str(caught.value)
+
+
+@pytest.mark.parametrize("field", list(ABLATIONS))
+def test_ablation_fields_are_documented(field):
+    import ast
+    import inspect
+
+    import algos.podqn
+
+    tree = ast.parse(inspect.getsource(algos.podqn))
+    body = next(n for n in tree.body if isinstance(n, ast.ClassDef) and n.name == "PODQNConfig")
+    names = [getattr(getattr(n, "target", None), "id", None) for n in body.body]
+    docstring = body.body[names.index(field) + 1]
+    assert isinstance(docstring, ast.Expr) and isinstance(docstring.value.value, str)
+    assert "\n" not in docstring.value.value.strip()
+
+
+# -- both update paths -------------------------------------------------------------------
+SMOKE = ["budget=smoke", "algo.updates_per_episode=2", "algo.batch_episodes=4"]
+
+
+@pytest.mark.parametrize("override", ablation_overrides())
+def test_the_vmapped_loss_of_each_ablation_equals_its_loss_module(override):
+    """The stacked `seeds=[...]` path (plain tensors, positional unpacking of the network)
+    computes what the single-seed TorchRL loss computes, seed by seed."""
+    cfg = compose_config("algo=podqn", *SMOKE, override)
+    parts = []
+    for seed in (0, 1):
+        torch.manual_seed(seed)
+        env = components.make_env(cfg, 8, seed, "cpu")
+        algo = PODQN(cfg.algo, env)
+        actor, _, policy = components.make_policy(algo, "cpu")
+        buffer = components.make_replay_buffer(cfg, algo, "cpu")
+        loss, updater, optimizer = components.make_learner(cfg, algo, actor, "cpu")
+        collector = components.make_collector(
+            components.with_transforms(env, algo), policy, 8 * cfg.env.t_limit, 1, "cpu"
+        )
+        buffer.extend(components.replay_episodes(next(iter(collector)), algo))
+        collector.shutdown()
+        parts.append((algo, buffer, loss, updater, optimizer))
+    algo = parts[0][0]
+    sampler = RandomSampler if override == "algo.recurrent=false" else SliceSampler
+    assert isinstance(parts[0][1].sampler, sampler)
+    stack = StackedUpdate(algo, cfg, *[[p[i] for p in parts] for i in (2, 4, 3)])
+    samples = [components.sample_batch(p[0], p[1], cfg) for p in parts]
+    expected = torch.stack([p[2](sample)["loss"] for p, sample in zip(parts, samples, strict=True)])
+    tensors = [batch_tensors(sample, algo) for sample in samples]
+    batch = {k: torch.stack([t[k] for t in tensors]) for k in tensors[0]}
+    torch.testing.assert_close(stack.vmapped_losses(stack.params, stack.targets, batch), expected)
+
+
+def test_a_non_recurrent_podqn_trains_stacked_as_its_single_runs(tmp_path):
+    """End to end through the Hydra config: single runs and `train_seeds` agree."""
+    from algos import trainer
+
+    overrides = ["algo=podqn", *SMOKE, "algo.recurrent=false"]
+    single = trainer.train(compose_config(*overrides, "seed=1"), tmp_path / "single")
+    stacked = trainer.train_seeds(
+        compose_config(*overrides), {0: tmp_path / "seed0", 1: tmp_path / "seed1"}
+    )
+    assert single["updates"] == stacked[1]["updates"] > 0
+    assert single["fingerprint"] == stacked[1]["fingerprint"]
+    losses = [(p / "train.csv").read_text().splitlines()[1].split(",")[2]
+              for p in (tmp_path / "single", tmp_path / "seed1")]  # fmt: skip
+    assert float(losses[0]) == pytest.approx(float(losses[1]), rel=1e-4)
+
+
+# -- labels, folders and make ablate ----------------------------------------------------
+@pytest.mark.parametrize("override", ablation_overrides())
+def test_each_ablation_has_its_own_folder_label_and_display_name(override):
+    label = f"podqn{folder_variant([override], 'algo')}"
+    assert label in ablation_labels()
+    field, value = override.removeprefix("algo.").split("=")
+    assert display_name(label) == f"PODQN [{field}={value}]"
+    cfg = compose_config("algo=podqn", override)
+    assert getattr(cfg.algo, field) == ABLATIONS[field]
+    assert getattr(PODQNConfig(), field) != ABLATIONS[field], "an ablation is not Table 1"
