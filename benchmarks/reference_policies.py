@@ -24,6 +24,7 @@ from algos.evaluation import evaluate
 from algos.run_folder import write_csv
 from benchmarks import text_table
 from envs import EnvConfig, UAVSearchEnv
+from envs.uav_search import EPISODE_METRICS
 
 POLICIES = ("random", "keep_yaw", "prior_seek", "lawnmower")
 SCENARIOS = {
@@ -31,17 +32,8 @@ SCENARIOS = {
     "search": {"spawn": "random"},
     "unknown": {"spawn": "random", "layout": "shifted"},
 }
-CSV_COLUMNS = (
-    "scenario",
-    "n_uavs",
-    "algo",
-    "episodes",
-    "seed",
-    "targets_found",
-    "success_rate",
-    "episode_reward",
-    "episode_length",
-)
+CSV_COLUMNS = ("scenario", "n_uavs", "algo", "episodes", "seed", *EPISODE_METRICS)
+"""A cell, then every statistic the evaluation returns (the env's list, so none is missing)."""
 TABLE = (
     ("scenario", "scenario", "{:<8}"),
     ("n_uavs", "n", "{:>2}"),
