@@ -133,6 +133,9 @@ class Algorithm(ABC):
     """Its typed config: an override that is not one of its fields fails, naming the key."""
     reference: ClassVar[bool] = False
     """A reference policy of SPEC §6 (no learning; the top of the normalised score)."""
+    ceiling: ClassVar[bool] = False
+    """Reads the episode's true targets (SPEC §9 oracle): the ceiling row of every table,
+    drawn dotted, never the top of the normalised score."""
     recurrent: ClassVar[bool] = False
     """Trains on episode slices with a GRU hidden state (else on single transitions)."""
     team_reward: ClassVar[bool] = False

@@ -10,6 +10,12 @@ used), the UAV's index (its position in the agent dim), the env config and the t
 file's LISTED positions (`EnvConfig.load_targets`, the prior), never the episode's
 actual targets. Every actor is fully batched: observations `[*, n, obs_dim]` with any
 leading shape, on any device, no Python loop over envs or UAVs.
+
+`oracle` (SPEC §9) is the one entry that breaks that rule on purpose: prior_seek aimed at
+the centroid of the episode's actual targets, read every step from the env's global
+"state" (the layout `envs.dynamics.observe` writes; the found flags are not used), so it
+follows shifted layouts and drifting targets alike. It is the ceiling of every table,
+not a reference: it never sets the normalised score.
 """
 
 from __future__ import annotations
@@ -25,7 +31,7 @@ from torchrl.envs import InitTracker, TensorDictPrimer, Transform
 
 from algos.base import ACTION_KEY, AlgoConfig, Algorithm
 from algos.networks import OBS_KEY
-from envs.dynamics import YAW_STEP, wrap_angle
+from envs.dynamics import YAW_STEP, state_target_positions, wrap_angle
 
 KEEP, TURN_LEFT, TURN_RIGHT = 0, 1, 2  # +10 deg is counter-clockwise (envs.dynamics)
 KEEP_TOLERANCE = math.radians(5.0)
@@ -39,6 +45,7 @@ WAYPOINT_KEY = ("agents", "waypoint")
 START_KEY = ("agents", "sweep_start")
 """lawnmower memory: which sweep corner it started from (2*lane_side + end) `[*, n]`."""
 IS_INIT_KEY = "is_init"
+STATE_KEY = "state"
 
 
 def own_pose(observation: torch.Tensor, width: float, height: float):
@@ -82,6 +89,12 @@ class KeepYawActor(ReferenceActor):
         return tensordict
 
 
+def seek(position: torch.Tensor, yaw: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
+    """prior_seek's rule: steer to `goal` `[*, n, 2]`, orbit (+10 deg) within ORBIT_RADIUS."""
+    near = torch.linalg.vector_norm(goal - position, dim=-1) < ORBIT_RADIUS
+    return torch.where(near, TURN_LEFT, steer(position, yaw, goal))
+
+
 class PriorSeekActor(ReferenceActor):
     """UAV i flies to its goal on a 3-unit circle around the listed centroid, then orbits."""
 
@@ -91,18 +104,38 @@ class PriorSeekActor(ReferenceActor):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         position, yaw = self.pose(tensordict)
-        goal = self.goals.to(position)
-        action = steer(position, yaw, goal)
-        near = torch.linalg.vector_norm(goal - position, dim=-1) < ORBIT_RADIUS
-        tensordict.set(ACTION_KEY, torch.where(near, TURN_LEFT, action))
+        tensordict.set(ACTION_KEY, seek(position, yaw, self.goals.to(position)))
         return tensordict
+
+
+class OracleActor(ReferenceActor):
+    """prior_seek around the centroid of the episode's actual targets (from "state")."""
+
+    def __init__(self, ring: torch.Tensor, width: float, height: float):
+        super().__init__(width, height)
+        self.register_buffer("ring", ring)  # [n, 2]: UAV i's goal offset from the centroid
+        self.in_keys = [OBS_KEY, STATE_KEY]
+
+    def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
+        position, yaw = self.pose(tensordict)
+        n_uavs = self.ring.shape[0]
+        targets = state_target_positions(  # [*, m, 2]
+            tensordict.get(STATE_KEY), n_uavs, self.width, self.height
+        )
+        goal = targets.mean(dim=-2, keepdim=True) + self.ring.to(position)  # [*, n, 2]
+        tensordict.set(ACTION_KEY, seek(position, yaw, goal))
+        return tensordict
+
+
+def seek_ring(n: int) -> torch.Tensor:
+    """Every UAV's goal offset `[n, 2]`: SEEK_RADIUS from the centroid at angle 2*pi*i/n."""
+    angle = 2 * math.pi * torch.arange(n, dtype=torch.float32) / n
+    return SEEK_RADIUS * torch.stack((torch.cos(angle), torch.sin(angle)), dim=-1)
 
 
 def prior_seek_goals(listed: torch.Tensor, n: int) -> torch.Tensor:
     """Goal of every UAV `[n, 2]`: SEEK_RADIUS from the listed centroid at angle 2*pi*i/n."""
-    angle = 2 * math.pi * torch.arange(n, dtype=torch.float32) / n
-    ring = SEEK_RADIUS * torch.stack((torch.cos(angle), torch.sin(angle)), dim=-1)
-    return listed.to(torch.float32).mean(dim=0) + ring
+    return listed.to(torch.float32).mean(dim=0) + seek_ring(n)
 
 
 def turning_radius(speed: float) -> float:
@@ -254,6 +287,19 @@ class PriorSeek(ReferencePolicy):
         return PriorSeekActor(goals, self.env_config.width, self.env_config.height)
 
 
+class Oracle(ReferencePolicy):
+    """The ceiling (SPEC §9): prior_seek aimed at the episode's true target centroid."""
+
+    name = "oracle"
+    display_name = "Oracle"
+    colour = "#9467BD"
+    reference = False  # it reads the true targets: never the top of the normalised score
+    ceiling = True
+
+    def make_actor(self):
+        return OracleActor(seek_ring(self.n_agents), self.env_config.width, self.env_config.height)
+
+
 class Lawnmower(ReferencePolicy):
     name = "lawnmower"
     display_name = "Lawnmower (ref.)"
@@ -274,3 +320,4 @@ class Lawnmower(ReferencePolicy):
 
 
 REFERENCE_POLICIES = (KeepYaw, PriorSeek, Lawnmower)
+"""SPEC §6's references; `Oracle` shares their machinery but is not one."""

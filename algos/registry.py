@@ -14,19 +14,23 @@ from algos.dqn import DQN, DoubleDQN, DuelingDQN
 from algos.mixers import QMIX, VDN
 from algos.podqn import PODQN
 from algos.random_policy import Random
-from algos.references import KeepYaw, Lawnmower, PriorSeek
+from algos.references import KeepYaw, Lawnmower, Oracle, PriorSeek
 
 _ENTRIES: tuple[type[Algorithm], ...] = (
     *(Random, DQN, DoubleDQN, DuelingDQN, VDN, QMIX, PODQN),  # the paper's, Table 4's order
     *(KeepYaw, PriorSeek, Lawnmower),  # the reference policies of SPEC §6
+    Oracle,  # SPEC §9: reads the true targets; the ceiling, never the normaliser
 )
 
 ALGORITHMS: dict[str, type[Algorithm]] = {cls.name: cls for cls in _ENTRIES}
-"""Name -> class, in table order: the paper's seven (Table 4's columns), then references."""
+"""Name -> class, in table order: the paper's seven (Table 4's columns), references, oracle."""
 
 DISPLAY_NAMES: dict[str, str] = {name: cls.display_name for name, cls in ALGORITHMS.items()}
 LEARNERS: tuple[str, ...] = tuple(name for name, cls in ALGORITHMS.items() if cls.learns)
 REFERENCES: tuple[str, ...] = tuple(name for name, cls in ALGORITHMS.items() if cls.reference)
+"""The normalised score's top (SPEC §6): never a ceiling entry such as the oracle."""
+CEILINGS: tuple[str, ...] = tuple(name for name, cls in ALGORITHMS.items() if cls.ceiling)
+NON_LEARNERS: tuple[str, ...] = tuple(name for name, cls in ALGORITHMS.items() if not cls.learns)
 
 
 def get_algorithm(name: str) -> type[Algorithm]:

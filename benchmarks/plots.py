@@ -10,7 +10,8 @@ says which bands it shows.
 Figures are drawn with the object-oriented Agg API (no pyplot, no global state), so
 rendering works headless and in threads. Colours are the Okabe-Ito colour-blind-safe
 palette, set per algorithm in the registry; non-learning entries (Random and the
-reference policies) are dashed and PODQN is drawn thicker, so lines differ without colour.
+reference policies) are dashed, the oracle (the ceiling) dotted and PODQN is drawn
+thicker, so lines differ without colour.
 """
 
 from __future__ import annotations
@@ -245,16 +246,16 @@ def caption(figure: Figure, text: str) -> None:
 
 
 def algo_style(algo: str, index: int) -> LineStyle:
-    """The registry entry's style (dashed if it does not learn); a variant label
-    (`dqn@algo.lr=...`) or an unknown entry gets a spare colour, dotted."""
+    """The registry entry's style (dashed if it does not learn, dotted for a ceiling such
+    as the oracle); a variant label (`dqn@algo.lr=...`) or an unknown entry gets a spare
+    colour, dotted."""
     cls = ALGORITHMS.get(algo)
     if cls is None:
         known = ALGORITHMS.get(base_name(algo))
         colour = EXTRA_COLOURS[index % len(EXTRA_COLOURS)] if known is None else known.colour
         return LineStyle(colour, ":")
-    return LineStyle(
-        cls.colour, "-" if cls.learns else "--", cls.line_width, 3 if cls.line_width > 2 else 2
-    )
+    dashes = ":" if cls.ceiling else "-" if cls.learns else "--"
+    return LineStyle(cls.colour, dashes, cls.line_width, 3 if cls.line_width > 2 else 2)
 
 
 def render_fig9(

@@ -1,4 +1,5 @@
-"""Targets found by the reference policies (SPEC §6) and random, per scenario and n.
+"""Targets found by random, the reference policies (SPEC §6) and the oracle (SPEC §9),
+per scenario and n: every registry entry that does not learn.
 
     python -m benchmarks.reference_policies [--episodes 1000] [--out bench_out/reference_policies.csv]
 
@@ -21,12 +22,13 @@ import torch
 from algos import AlgoConfig, get_algorithm
 from algos.components import with_transforms
 from algos.evaluation import evaluate
+from algos.registry import NON_LEARNERS
 from algos.run_folder import write_csv
 from benchmarks import text_table
 from envs import EnvConfig, UAVSearchEnv
 from envs.uav_search import EPISODE_METRICS
 
-POLICIES = ("random", "keep_yaw", "prior_seek", "lawnmower")
+POLICIES = NON_LEARNERS
 SCENARIOS = {
     "paper": {"spawn": "corner"},
     "search": {"spawn": "random"},

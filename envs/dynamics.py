@@ -337,3 +337,13 @@ def observe(
         dim=-1,
     ).reshape(batch, -1)
     return obs, torch.cat((uav_state, target_state), dim=-1)
+
+
+def state_target_positions(
+    state: torch.Tensor, n_uavs: int, width: float, height: float
+) -> torch.Tensor:
+    """The targets' positions `[*, m, 2]` in map units from global states `[*, 4n + 3m]`:
+    the inverse of `observe`'s layout (n UAV blocks of 4, then m target blocks of 3)."""
+    targets = state[..., 4 * n_uavs :].unflatten(-1, (-1, 3))
+    scale = torch.tensor([width, height], dtype=state.dtype, device=state.device)
+    return targets[..., :2] * scale

@@ -34,6 +34,7 @@ def test_registry_starts_with_the_papers_seven_in_table_order():
     assert list(ALGORITHMS) == [
         "random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn",
         "keep_yaw", "prior_seek", "lawnmower",  # SPEC §6 reference policies, after the paper's
+        "oracle",  # SPEC §9: the ceiling
     ]  # fmt: skip
     with pytest.raises(ValueError, match=r"algo\.name must be one of .*podqn"):
         get_algorithm("ppo")
