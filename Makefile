@@ -22,7 +22,7 @@ space  := $(subst ,, )
 TRIALS ?= 16
 
 .PHONY: install test lint format demo bench-env bench-train smoke reproduce report tune lock clean benchmarl \
-	results-search-hparams-paper
+	results-search-hparams-paper ablate
 
 install: $(STAMP)
 
@@ -91,6 +91,30 @@ results-search-hparams-paper:
 
 smoke:
 	$(MAKE) reproduce BUDGET=smoke SEEDS=$(or $(SMOKE_SEEDS),0)
+
+# SPEC §9 ablations on one scenario: PODQN and each single-component ablation (the
+# overrides come from algos/podqn.py's ABLATIONS: `python -m algos ablation-overrides`)
+# x 3/4/5 UAVs x seeds 0-4 stacked per job, into results/grids/ like the results-% grids,
+# beside random, the reference policies and the oracle (the normalised score's ends and
+# the ceiling; already there for a committed grid, and then skipped). The report, of
+# those rows only, goes to results/ablations/<scenario>/ (P(PODQN > variant) in
+# aggregate.md). Finished cells are skipped, so it can be completed in parts.
+ABLATION_SEEDS := 0,1,2,3,4
+# (each list computed once, on first use: `python -m algos` takes seconds to import torch)
+ABLATION_OVERRIDES = $(eval ABLATION_OVERRIDES := $(subst $(comma),$(space),$(shell $(PY) -m algos ablation-overrides)))$(ABLATION_OVERRIDES)
+ABLATION_ANCHORS = $(eval ABLATION_ANCHORS := $(shell $(PY) -m algos non-learners))$(ABLATION_ANCHORS)
+ABLATION_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) podqn $(addprefix podqn@,$(ABLATION_OVERRIDES))
+ABLATION_TRAIN = $(PY) -m benchmarks.train -m env=$(SCENARIO) env.n_uavs=$(UAVS) \
+    seed=$(firstword $(subst $(comma),$(space),$(ABLATION_SEEDS))) 'seeds=[$(ABLATION_SEEDS)]' \
+    budget=$(BUDGET) out_dir=results/grids threads=1 progress=false \
+    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
+ENV_PRESETS = $(basename $(notdir $(wildcard conf/env/*.yaml)))
+ablate: $(STAMP)
+	$(if $(and $(SCENARIO),$(wildcard conf/env/$(SCENARIO).yaml)),,$(error usage: make ablate SCENARIO=<$(subst $(space),|,$(ENV_PRESETS))>))
+	$(ABLATION_TRAIN) algo=podqn,$(ABLATION_ANCHORS)
+	$(foreach override,$(ABLATION_OVERRIDES),$(ABLATION_TRAIN) algo=podqn $(override) && ) true
+	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) \
+	    --out results/ablations/$(SCENARIO) --algos $(ABLATION_ROWS)
 
 # A resumable Optuna study of one learner on env=search (SPEC §7), then its trials CSV and
 # best values under results/tuning/. Every learner gets the same TRIALS and search space.

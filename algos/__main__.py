@@ -1,4 +1,5 @@
-"""`python -m algos [all|grid|learners|references]`: registry names, comma-separated, for make.
+"""`python -m algos [all|grid|learners|references|non-learners|ablations|ablation-overrides]`:
+registry names (or PODQN's ablation labels / overrides, SPEC §9), comma-separated, for make.
 
 `grid` is `all` in launch order: learners from the end of the table (the recurrent ones,
 the slowest cells) first, so the joblib pool's last jobs are short. (Here rather than in
@@ -8,7 +9,8 @@ import it twice.)
 
 import sys
 
-from algos.registry import ALGORITHMS, LEARNERS, REFERENCES
+from algos.podqn import ablation_labels, ablation_overrides
+from algos.registry import ALGORITHMS, LEARNERS, NON_LEARNERS, REFERENCES
 
 which = sys.argv[1] if len(sys.argv) > 1 else "all"
 names = {
@@ -16,6 +18,9 @@ names = {
     "grid": (*reversed(LEARNERS), *(name for name in ALGORITHMS if name not in LEARNERS)),
     "learners": LEARNERS,
     "references": REFERENCES,
+    "non-learners": NON_LEARNERS,
+    "ablations": ablation_labels(),
+    "ablation-overrides": ablation_overrides(),
 }
 if which not in names:
     sys.exit(f"usage: python -m algos [{'|'.join(names)}], got {which!r}")

@@ -7,6 +7,9 @@ parameter order, same random draws, so every committed PODQN result stands.
 
 from __future__ import annotations
 
+import subprocess
+from pathlib import Path
+
 import pytest
 import torch
 from hypothesis import HealthCheck, given, settings
@@ -27,6 +30,7 @@ from conf.run_identity import folder_variant
 from envs import UAVSearchEnv
 from tests.conftest import compose_config
 
+ROOT = Path(__file__).resolve().parents[1]
 OBS = ("agents", "observation")
 ACTION_VALUE = ("agents", "action_value")
 
@@ -211,3 +215,35 @@ def test_each_ablation_has_its_own_folder_label_and_display_name(override):
     cfg = compose_config("algo=podqn", override)
     assert getattr(cfg.algo, field) == ABLATIONS[field]
     assert getattr(PODQNConfig(), field) != ABLATIONS[field], "an ablation is not Table 1"
+
+
+def make_dry_run(*arguments: str) -> subprocess.CompletedProcess:
+    # STAMP= : never bootstrap the (shared) virtualenv from a test
+    command = ["make", "--no-print-directory", "-n", "ablate", "STAMP=", *arguments]
+    return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
+
+
+def test_make_ablate_trains_every_variant_and_reports_only_those_rows():
+    run = make_dry_run("SCENARIO=unknown")
+    assert run.returncode == 0, run.stderr
+    lines = run.stdout.replace("\\\n", " ").splitlines()  # continued lines joined
+    commands = [" ".join(c.split()) for line in lines for c in line.split("&&")]
+    train = [c for c in commands if "benchmarks.train" in c]
+    for command in train:
+        for part in ("-m ", "env=unknown", "env.n_uavs=5,4,3", "'seeds=[0,1,2,3,4]'",
+                     "budget=default", "out_dir=results/grids"):  # fmt: skip
+            assert part in command, (part, command)
+    variants = [c.split("algo=podqn", 1)[1].strip() for c in train if "algo=podqn " in c]
+    assert variants == list(ablation_overrides())
+    assert any("algo=podqn,random," in c and "oracle" in c for c in train)
+    report = next(c for c in commands if "benchmarks.report" in c)
+    assert "results/grids/default" in report and "--out results/ablations/unknown" in report
+    rows = report.split("--algos", 1)[1].split()
+    assert [r for r in rows if r.startswith("podqn")] == list(ablation_labels())
+
+
+@pytest.mark.parametrize("arguments", [(), ("SCENARIO=nowhere",)])
+def test_make_ablate_without_a_known_scenario_stops_with_usage(arguments):
+    run = make_dry_run(*arguments)
+    assert run.returncode == 2 and "usage: make ablate SCENARIO=" in run.stderr
+    assert "benchmarks.train" not in run.stdout
