@@ -49,7 +49,7 @@ def test_scenario_yaml_equals_the_hydra_composition(name, make_config):
     assert asdict(env_config(name, n_uavs=4)) == asdict(composed)
 
 
-@pytest.mark.parametrize("budget", ["smoke", "default", "paper"])
+@pytest.mark.parametrize("budget", ["smoke", "default", "long", "paper"])
 def test_every_budget_evaluates_on_the_same_episode_count(budget, make_config):
     assert make_config(f"budget={budget}").budget.eval_episodes == evaluation.EVAL_EPISODES
 
