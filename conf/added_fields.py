@@ -1,0 +1,32 @@
+"""Config fields added after runs were recorded, with the value those runs had.
+
+A run folder's config.yaml lists the fields that existed when it ran. A field added later
+whose default is what every earlier run did (PODQN's ablation switches, SPEC §9: Table 1
+by default, and the default network is built draw for draw as before) changes no number:
+a recorded config without the key and a new one with it at that value are the same
+experiment. `without_added_defaults` drops such keys from a flattened result config, so
+applied in `conf.run_identity.result_config` it keeps default runs' fingerprints those
+of the committed grids and lets a finished folder be skipped instead of refused.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any
+
+ADDED_DEFAULTS: dict[str, Any] = {
+    "algo.front_end": "conv",
+    "algo.dueling": True,
+    "algo.double": True,
+    "algo.recurrent": True,
+}
+"""Dotted key -> the value every run recorded before the key existed."""
+
+
+def without_added_defaults(flat: Mapping[str, Any]) -> dict[str, Any]:
+    """`flat` (dotted keys) without the added keys that hold their pre-existing value."""
+    return {
+        key: value
+        for key, value in flat.items()
+        if not (key in ADDED_DEFAULTS and value == ADDED_DEFAULTS[key])
+    }

@@ -1,0 +1,52 @@
+"""Fields added after the committed grids ran: at their defaults they are the same
+experiment as the recorded runs (conf.added_fields; wiring it into
+conf.run_identity.result_config is the other half)."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from omegaconf import OmegaConf
+
+from algos.podqn import ABLATIONS, PODQNConfig
+from conf.added_fields import ADDED_DEFAULTS, without_added_defaults
+from conf.run_identity import ABSENT, config_differences, fingerprint, result_config
+from tests.conftest import compose_config
+
+ROOT = Path(__file__).resolve().parents[1]
+RECORDED = ROOT / "results/grids/default/search/podqn/n3/seed0"
+
+
+def test_added_defaults_are_podqns_table_1_values():
+    assert {f"algo.{f}": getattr(PODQNConfig(), f) for f in ABLATIONS} == ADDED_DEFAULTS
+
+
+def composed_like_the_recorded_run() -> dict:
+    cfg = compose_config("algo=podqn", "env=search", "env.n_uavs=3", "threads=1")
+    return OmegaConf.to_container(OmegaConf.structured(cfg))
+
+
+@pytest.mark.skipif(not RECORDED.is_dir(), reason="needs the committed search grid")
+def test_a_committed_podqn_run_differs_from_todays_default_only_by_added_defaults():
+    recorded = OmegaConf.to_container(OmegaConf.load(RECORDED / "config.yaml"))
+    requested = composed_like_the_recorded_run()
+    differences = config_differences(recorded, requested)
+    # each difference, if any is left, is an added key: absent then, its default now
+    assert {key: new for key, old, new in differences if old == ABSENT} == {
+        key: new for key, _, new in differences
+    }
+    assert all(ADDED_DEFAULTS.get(key) == new for key, _, new in differences)
+    assert without_added_defaults(result_config(recorded)) == without_added_defaults(
+        result_config(requested)
+    )
+    pruned = requested | {"algo": {k: v for k, v in requested["algo"].items()
+                                   if f"algo.{k}" not in ADDED_DEFAULTS}}  # fmt: skip
+    summary = json.loads((RECORDED / "summary.json").read_text())
+    assert fingerprint(pruned) == summary["fingerprint"]
+
+
+@pytest.mark.parametrize(("key", "value"), [(f"algo.{k}", v) for k, v in ABLATIONS.items()])
+def test_an_ablation_is_never_dropped(key, value):
+    assert without_added_defaults({key: value}) == {key: value}
