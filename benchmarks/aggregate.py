@@ -114,7 +114,9 @@ def aggregate_markdown(
         "IQM: mean of the middle 50% of all runs and tasks (robust to outlier runs). "
         "Optimality gap: mean shortfall below 1 (lower is better). Brackets: 95% "
         f"stratified-bootstrap CIs ({reps} resamples; runs resampled within tasks). "
-        "Reference policies are marked (ref.) and dashed in the figures.",
+        "Reference policies are marked (ref.) and dashed in the figures; the Oracle (it "
+        "reads the episode's true targets) is the dotted ceiling, never the best reference, "
+        "so its score may exceed 1.",
     ]
     aggregates = aggregate[aggregate["versus"].isna()]
     for scope, in_scope in aggregates.groupby("scope", sort=False):

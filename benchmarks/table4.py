@@ -15,6 +15,7 @@ from typing import Any
 
 import pandas as pd
 
+from algos.registry import CEILINGS, base_name
 from algos.run_folder import METRICS
 from benchmarks import statistics
 from benchmarks.paper_numbers import COMPARABILITY_NOTE, PAPER_SCENARIO, display_name, paper_value
@@ -104,7 +105,8 @@ def table4_markdown(
         "(what the paper reports, so the paper's numbers stand beside it); *best*: each "
         "run's best evaluation (optimistic: chosen on the evaluation episodes). Normalised "
         "score: (targets - random) / (best reference - random) in the same scenario and UAV "
-        "count. Best mean targets found per table in bold.",
+        "count (the Oracle, which reads the true targets, is the ceiling, not a reference). "
+        "Best mean targets found per table in bold, the Oracle aside.",
     ]
     indexed = table.set_index(["scenario", "n_uavs", "evaluation", "metric", "statistic"])
     indexed = indexed.sort_index()
@@ -131,7 +133,8 @@ def table4_markdown(
             def cell(evaluation: str, metric: str, algo: str, where=(scenario, n)) -> pd.Series:
                 return indexed.loc[(*where, evaluation, metric), algo]
 
-            means = indexed.loc[(scenario, n, "last", "targets_found", "mean"), list(algos)]
+            contenders = [a for a in algos if base_name(a) not in CEILINGS]  # not the oracle
+            means = indexed.loc[(scenario, n, "last", "targets_found", "mean"), contenders]
             means = means.dropna()
             best = means.astype(float).idxmax() if len(means) else None
             for algo in algos:

@@ -93,6 +93,9 @@ def test_the_normalised_score_ignores_the_oracle(tmp_path):
     assert scores["dqn"] == pytest.approx(0.5) and scores["prior_seek"] == pytest.approx(1.0)
     assert scores["oracle"] == pytest.approx(8 / 5)  # above 1: the ceiling over the best ref
     assert "| Oracle |" in report.markdown  # its row stands in the table
+    oracle_row = next(line for line in report.markdown.splitlines() if "| Oracle |" in line)
+    prior_row = next(line for line in report.markdown.splitlines() if "Prior seek" in line)
+    assert "**" not in oracle_row and "**" in prior_row  # the best, the ceiling aside
 
 
 def test_the_oracle_alone_cannot_define_the_normalised_score(tmp_path):
