@@ -61,12 +61,15 @@ class LineStyle:
     """How one curve is drawn."""
 
     colour: str
-    dashes: str = "-"
+    dashes: str | tuple = "-"
     width: float = 1.7
     zorder: int = 2
 
 
 N_UAVS_COLOURS = (OKABE_ITO["blue"], OKABE_ITO["orange"], OKABE_ITO["bluish_green"])
+VARIANT_DASHES = (":", "-.", (0, (4, 1.5, 1, 1.5, 1, 1.5)), (0, (1, 3)), (0, (6, 1.5, 1, 1.5)))
+"""Line patterns of variant labels, by their place in the table: the ablations of one
+entry (`make ablate`) share its colour, so their patterns tell them apart."""
 EXTRA_COLOURS = (OKABE_ITO["grey"], OKABE_ITO["reddish_purple"], OKABE_ITO["sky_blue"])
 
 
@@ -247,13 +250,15 @@ def caption(figure: Figure, text: str) -> None:
 
 def algo_style(algo: str, index: int) -> LineStyle:
     """The registry entry's style (dashed if it does not learn, dotted for a ceiling such
-    as the oracle); a variant label (`dqn@algo.lr=...`) or an unknown entry gets a spare
-    colour, dotted."""
+    as the oracle); a variant label (`dqn@algo.lr=...`) gets its entry's colour and a
+    dotted pattern by its `index` in the table (`VARIANT_DASHES`), an unknown entry a
+    spare colour, dotted."""
     cls = ALGORITHMS.get(algo)
     if cls is None:
         known = ALGORITHMS.get(base_name(algo))
-        colour = EXTRA_COLOURS[index % len(EXTRA_COLOURS)] if known is None else known.colour
-        return LineStyle(colour, ":")
+        if known is None:
+            return LineStyle(EXTRA_COLOURS[index % len(EXTRA_COLOURS)], ":")
+        return LineStyle(known.colour, VARIANT_DASHES[index % len(VARIANT_DASHES)])
     dashes = ":" if cls.ceiling else "-" if cls.learns else "--"
     return LineStyle(cls.colour, dashes, cls.line_width, 3 if cls.line_width > 2 else 2)
 

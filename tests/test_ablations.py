@@ -217,6 +217,15 @@ def test_each_ablation_has_its_own_folder_label_and_display_name(override):
     assert getattr(PODQNConfig(), field) != ABLATIONS[field], "an ablation is not Table 1"
 
 
+def test_the_ablations_of_one_entry_are_drawn_apart():
+    from benchmarks.plots import algo_style
+
+    labels = list(ablation_labels())  # as a report lists them: consecutive rows
+    styles = [algo_style(label, index) for index, label in enumerate(labels, start=6)]
+    assert len({style.colour for style in styles}) == 1  # PODQN's colour throughout
+    assert len({str(style.dashes) for style in styles}) == len(labels)
+
+
 def make_dry_run(*arguments: str) -> subprocess.CompletedProcess:
     # STAMP= : never bootstrap the (shared) virtualenv from a test
     command = ["make", "--no-print-directory", "-n", "ablate", "STAMP=", *arguments]
