@@ -131,10 +131,10 @@ class PODQN(Algorithm):
             nn.ReLU(),
         )
         hidden = self.config.rnn_hidden
-        if not self.recurrent:  # the GRU's place: a Linear of the same width, then ReLU
-            memory = nn.Sequential(nn.Linear(LINEAR_TO_GRU, hidden), nn.ReLU())
+        # Without memory, the GRU's place goes to a Linear of the same width, then ReLU.
+        stateless = None if self.recurrent else (nn.Linear(LINEAR_TO_GRU, hidden), nn.ReLU())
         post = nn.Sequential(nn.Linear(hidden, GRU_TO_HEAD), nn.ReLU(), self._head())
-        if not self.recurrent:
-            net = nn.Sequential(*pre, *memory, *post)
-            return TensorDictModule(net, in_keys=[OBS_KEY], out_keys=[ACTION_VALUE_KEY])
-        return recurrent_qnet(pre, LINEAR_TO_GRU, hidden, post)
+        if stateless is None:  # the GRU is built last, as Table 1's network always was
+            return recurrent_qnet(pre, LINEAR_TO_GRU, hidden, post)
+        net = nn.Sequential(*pre, *stateless, *post)  # one module: a feed-forward Q-network
+        return TensorDictModule(net, in_keys=[OBS_KEY], out_keys=[ACTION_VALUE_KEY])
