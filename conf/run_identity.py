@@ -26,6 +26,8 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from conf.added_fields import without_added_defaults
+
 PRESENTATION_KEYS = (
     "progress",
     "threads",
@@ -83,8 +85,13 @@ def _is_presentation(key: str) -> bool:
 
 
 def result_config(config: Mapping[str, Any]) -> dict[str, Any]:
-    """The flattened config without presentation keys: what decides a run's numbers."""
-    return {k: v for k, v in flatten(config).items() if not _is_presentation(k)}
+    """The flattened config without presentation keys: what decides a run's numbers.
+
+    Keys added after runs were recorded are left out while they hold the value those runs
+    had (`conf.added_fields`), so a finished folder of the same experiment is still
+    skipped, not refused, and its cell keeps its fingerprint."""
+    flat = {k: v for k, v in flatten(config).items() if not _is_presentation(k)}
+    return without_added_defaults(flat)
 
 
 def config_differences(

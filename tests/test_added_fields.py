@@ -1,6 +1,6 @@
 """Fields added after the committed grids ran: at their defaults they are the same
-experiment as the recorded runs (conf.added_fields; wiring it into
-conf.run_identity.result_config is the other half)."""
+experiment as the recorded runs (conf.added_fields, applied by
+conf.run_identity.result_config), so a committed folder is skipped, not refused."""
 
 from __future__ import annotations
 
@@ -32,19 +32,14 @@ def composed_like_the_recorded_run() -> dict:
 def test_a_committed_podqn_run_differs_from_todays_default_only_by_added_defaults():
     recorded = OmegaConf.to_container(OmegaConf.load(RECORDED / "config.yaml"))
     requested = composed_like_the_recorded_run()
-    differences = config_differences(recorded, requested)
-    # each difference, if any is left, is an added key: absent then, its default now
-    assert {key: new for key, old, new in differences if old == ABSENT} == {
-        key: new for key, _, new in differences
-    }
-    assert all(ADDED_DEFAULTS.get(key) == new for key, _, new in differences)
-    assert without_added_defaults(result_config(recorded)) == without_added_defaults(
-        result_config(requested)
-    )
-    pruned = requested | {"algo": {k: v for k, v in requested["algo"].items()
-                                   if f"algo.{k}" not in ADDED_DEFAULTS}}  # fmt: skip
+    assert set(ADDED_DEFAULTS) <= {f"algo.{key}" for key in requested["algo"]}
+    assert config_differences(recorded, requested) == []
     summary = json.loads((RECORDED / "summary.json").read_text())
-    assert fingerprint(pruned) == summary["fingerprint"]
+    assert fingerprint(requested) == summary["fingerprint"]
+    # Dropped only at their default: a variant is another experiment.
+    variant = requested | {"algo": {**requested["algo"], "front_end": "linear"}}
+    assert config_differences(recorded, variant) == [("algo.front_end", ABSENT, "linear")]
+    assert "algo.front_end" in result_config(variant)
 
 
 @pytest.mark.parametrize(("key", "value"), [(f"algo.{k}", v) for k, v in ABLATIONS.items()])
