@@ -27,6 +27,7 @@ from algos.base import Algorithm, LearnerConfig
 from envs import UAVSearchEnv
 
 EVAL_SEED_OFFSET = 1_000_003  # eval env seed = seed + offset: never the training stream
+ABSOLUTE_SEED_OFFSET = 2_000_029  # the absolute metric's episodes: neither of the above
 
 
 class DivergenceError(RuntimeError):

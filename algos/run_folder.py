@@ -6,7 +6,8 @@ Layout (read by `benchmarks.report`):
                    envs.uav_search.EPISODE_METRICS (one row per evaluation, from frame 0)
     train.csv      frames,updates,loss,epsilon,frames_per_s,updates_per_s
     summary.json   status "finished", final and best metrics, frames, wall time, versions,
-                   the machine (CPU, its vector ISA, BLAS), the cell's config fingerprint
+                   the machine (CPU, its vector ISA, BLAS), the cell's config fingerprint,
+                   the absolute metric (the best policy on budget.absolute_episodes)
     checkpoint.pt  everything needed to resume bit-exactly at a batch boundary
     best_policy.pt learners: the weights at the best evaluation (the summary's "best" row)
 
@@ -298,6 +299,12 @@ class RunFolder:
         buffer = io.BytesIO()
         torch.save(state, buffer)
         atomic_write_bytes(self.best_policy, buffer.getvalue())
+
+    def load_best_policy(self) -> dict[str, Any] | None:
+        """best_policy.pt ({"frames", "loss"}), or None if the run has none."""
+        if not self.best_policy.is_file():
+            return None
+        return torch.load(self.best_policy, map_location="cpu", weights_only=False)
 
     def load_checkpoint(self) -> dict[str, Any] | None:
         if not self.checkpoint.is_file():

@@ -9,7 +9,10 @@ The re-evaluation uses an env seeded apart from both the training stream and the
 evaluation stream, so its episodes are not the ones the best evaluation was picked on:
 the optimistic pick is re-measured on fresh episodes with a tenth of the noise.
 
-Re-evaluation loads torch, builds the env and the policy from the run's `config.yaml`
+A run measures it itself at its end (`budget.absolute_episodes` greedy episodes, 10x
+`eval_episodes` by default; `summary.json` "absolute"), so a report of a committed grid
+carries it without the checkpoints: `summary_absolute` reads it, and `measure_all` only
+re-evaluates the runs whose summary predates it. Re-evaluation loads torch, builds the env and the policy from the run's `config.yaml`
 and `best_policy.pt` (else `checkpoint.pt`) and runs `EPISODES_FACTOR * budget.eval_episodes` greedy episodes
 (`algos.evaluation.evaluate`). Results are cached in `<out>/absolute_metric.json`, keyed
 by run folder and the checkpoint's SHA-256, so re-running a report costs nothing.
@@ -27,7 +30,8 @@ from algos.run_folder import METRICS, atomic_write_text
 from benchmarks.sweep_runs import CorruptRunError, FinishedRun, RunKey
 
 EPISODES_FACTOR = 10
-SEED_OFFSET = 2_000_029  # seed + this: neither training (seed) nor evaluation (seed + 1_000_003)
+# seed + this: neither training (seed) nor evaluation (seed + EVAL_SEED_OFFSET)
+SEED_OFFSET = 2_000_029
 CACHE_FILE = "absolute_metric.json"
 
 
@@ -96,6 +100,19 @@ def _sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
+def summary_absolute(run: FinishedRun) -> dict[str, float] | None:
+    """The absolute metric the run measured at its end, or None if its summary has none."""
+    recorded = run.summary.get("absolute")
+    if not isinstance(recorded, dict) or "targets_found" not in recorded:
+        return None
+    return {m: float(recorded.get(m, float("nan"))) for m in METRICS}
+
+
+def recorded_all(runs: Sequence[FinishedRun]) -> dict[RunKey, dict[str, float]]:
+    """Every run's own end-of-run absolute metric, where its summary has one."""
+    return {run.key: found for run in runs if (found := summary_absolute(run)) is not None}
+
+
 def measure_all(runs: Sequence[FinishedRun], out_dir: Path) -> dict[RunKey, dict[str, float]]:
     """Every run's absolute metric, from the cache where its checkpoint is unchanged."""
     cache_path = Path(out_dir) / CACHE_FILE
@@ -107,6 +124,9 @@ def measure_all(runs: Sequence[FinishedRun], out_dir: Path) -> dict[RunKey, dict
             cache = {}  # a damaged cache is only a cache: measure again
     measured: dict[RunKey, dict[str, float]] = {}
     for run in runs:
+        if (recorded := summary_absolute(run)) is not None:
+            measured[run.key] = recorded
+            continue
         checkpoint = policy_file(run.path)
         if not checkpoint.is_file():
             raise CorruptRunError(

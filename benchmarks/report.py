@@ -10,8 +10,9 @@ eval.csv; see `benchmarks.sweep_runs`) and writes, each atomically:
 
 - `results.csv`: one row per finished run: its score (`last_*`: the mean of its last
   `--last-evals` evaluations, SPEC §7), its single final evaluation (`final_*`, what the
-  paper reports), its best evaluation (`best_*`), the absolute metric (`absolute_*`,
-  with `--absolute`; see `benchmarks.absolute_metric`), the normalised score of each,
+  paper reports), its best evaluation (`best_*`), the absolute metric (`absolute_*`:
+  what the run measured at its end, or with `--absolute` re-evaluated for runs that
+  predate that; see `benchmarks.absolute_metric`), the normalised score of each,
   budget, config fingerprint, versions.
 - `table4.csv` / `table4.md`: the paper's Table 4 layout per scenario and UAV count
   (`benchmarks.table4`): mean, std, 95% CI, IQM over seeds; the paper's numbers beside
@@ -318,10 +319,11 @@ def build_report(
         check_budgets(finished)
     write_missing(out_dir, not_finished, len(finished) + len(not_finished))
     budgets = sorted({r.summary["budget"] for r in finished})
-    measured = None
-    if absolute:
-        from benchmarks import absolute_metric  # torch and the env only when asked for
+    from benchmarks import absolute_metric
 
+    # What the runs measured at their end; --absolute re-evaluates those that predate it.
+    measured = absolute_metric.recorded_all(finished)
+    if absolute:
         measured = absolute_metric.measure_all(finished, out_dir)
 
     results = results_frame(finished, last_evals, measured)

@@ -68,15 +68,15 @@ def estimate_memory(cfg: Any, copies: int = 1) -> MemoryEstimate:
     # recurrent hidden state + global state; "next" copies are counted by the *_COPIES.
     per_frame = n * (obs_dim + 8 + hidden) + 4 * n + 3 * n_targets
     frame_bytes = FLOAT_BYTES * per_frame
+    evaluated = max(budget.eval_episodes, getattr(budget, "absolute_episodes", 0))
     parts = {
-        f"evaluation (budget.eval_episodes={budget.eval_episodes} x env.t_limit={t_limit} frames)": (
-            EVAL_COPIES * budget.eval_episodes * t_limit * frame_bytes
-        ),
+        f"evaluation (max(budget.eval_episodes, budget.absolute_episodes)={evaluated} x "
+        f"env.t_limit={t_limit} frames)": EVAL_COPIES * evaluated * t_limit * frame_bytes,
         f"collection (budget.num_envs={budget.num_envs} x env.t_limit={t_limit} frames)": (
             COLLECT_COPIES * budget.num_envs * t_limit * frame_bytes
         ),
         f"pairwise terms (budget.num_envs x env.n_uavs={n} squared)": (
-            PAIRWISE_TEMPORARIES * FLOAT_BYTES * max(budget.num_envs, budget.eval_episodes) * n * n
+            PAIRWISE_TEMPORARIES * FLOAT_BYTES * max(budget.num_envs, evaluated) * n * n
         ),
     }
     if hasattr(algo, "buffer_episodes"):
@@ -141,6 +141,6 @@ def check_memory(cfg: Any, copies: int = 1, available: int | None = None) -> Mem
     raise ResourceError(
         f"the run would need about {gib(estimate.total)} of memory but {cfg.device} has "
         f"{gib(room)} available: {per_frame}; {parts}. Reduce env.n_uavs, budget.num_envs, "
-        "budget.eval_episodes or algo.buffer_episodes, or use env.obs=local (observations "
+        "budget.eval_episodes, budget.absolute_episodes or algo.buffer_episodes, or use env.obs=local (observations "
         "of 5 values)" + (f", or train fewer than {copies} seeds at once" if copies > 1 else "")
     )

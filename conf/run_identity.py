@@ -37,6 +37,7 @@ PRESENTATION_KEYS = (
     "seeds",
     "logger",
     "budget.checkpoint_every",
+    "budget.absolute_episodes",  # a measurement after training, in summary.json only
     "budget.name",
     "env.name",
 )

@@ -52,6 +52,9 @@ class BudgetConfig:
     """Frames collected before the first gradient update."""
     checkpoint_every: int = 0
     """Frames between checkpoints; 0 = at every evaluation."""
+    absolute_episodes: int = 200
+    """Greedy episodes on which a run re-evaluates its best policy at its end (Gorsane et
+    al.'s absolute metric, 10x eval_episodes; in summary.json); 0 = not measured."""
 
     RULES: ClassVar[dict[str, Rule]] = {
         "name": Rule("str"),
@@ -62,6 +65,7 @@ class BudgetConfig:
         "eps_anneal_frames": nonnegative_int(),
         "learning_starts": nonnegative_int(),
         "checkpoint_every": nonnegative_int(),
+        "absolute_episodes": nonnegative_int(),
     }
 
     def validate(self) -> None:

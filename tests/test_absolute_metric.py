@@ -7,6 +7,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+import torch
 
 from algos import components, trainer
 from benchmarks import absolute_metric, marl_eval
@@ -78,3 +79,39 @@ def test_report_absolute_is_cached_and_exported(
     build_report(sweep, out, n_uavs=[3], reps=REPS, absolute=True)
     again = pd.read_csv(out / "results.csv").set_index("algo")
     assert again["absolute_targets_found"].equals(results["absolute_targets_found"])
+
+
+def test_a_run_measures_its_absolute_metric_at_its_end_and_the_report_needs_no_checkpoint(
+    tmp_path: Path,
+) -> None:
+    """budget.absolute_episodes at the run's end equals re-evaluating best_policy.pt on as
+    many episodes; a report of the run folders without their .pt files still carries it
+    (table4, results.csv, marl_eval.json)."""
+    sweep = tmp_path / "sweep"
+    for algo in ("dqn", "random"):
+        cfg = compose_config(f"algo={algo}", "budget=smoke", "budget.absolute_episodes=40")
+        summary = trainer.train(cfg, sweep / "paper" / algo / "n3" / "seed0")
+        assert summary["absolute"]["episodes"] == 40
+    run_dir = sweep / "paper" / "dqn" / "n3" / "seed0"
+    summary = json.loads((run_dir / "summary.json").read_text())
+    best = torch.load(run_dir / "best_policy.pt", weights_only=False)
+    assert summary["absolute"]["policy_frames"] == best["frames"]
+    again = absolute_metric.measure(run_dir, 2)  # 2 x 20 evaluation episodes = 40
+    assert {m: summary["absolute"][m] for m in again} == pytest.approx(again, abs=0)
+    for checkpoint in sweep.rglob("*.pt"):
+        checkpoint.unlink()
+    build_report(sweep, tmp_path / "out", n_uavs=[3], reps=REPS)
+    results = pd.read_csv(tmp_path / "out" / "results.csv").set_index("algo")
+    assert results.loc["dqn", "absolute_targets_found"] == pytest.approx(
+        summary["absolute"]["targets_found"]
+    )
+    assert "Targets (absolute)" in (tmp_path / "out" / "table4.md").read_text()
+    document = json.loads((tmp_path / "out" / marl_eval.FILE_NAME).read_text())
+    assert "absolute_metrics" in document["uav_search"]["paper_n3"]["random"]["run_0"]
+
+
+def test_budgets_measure_the_absolute_metric_on_ten_times_their_evaluation_episodes():
+    for budget in ("default", "paper", "long"):
+        cfg = compose_config(f"budget={budget}").budget
+        assert cfg.absolute_episodes == 10 * cfg.eval_episodes, budget
+    assert compose_config("budget=smoke").budget.absolute_episodes == 0

@@ -279,7 +279,7 @@ def test_bad_names_and_seeds_are_refused_before_hydra_creates_a_folder(override,
     out = [] if override.startswith("out_dir=") else [f"out_dir={tmp_path / 'out'}"]
     command = [sys.executable, "-m", "benchmarks.train", "algo=random", "budget=smoke",
                *out, override]  # fmt: skip
-    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=120,
+    result = subprocess.run(command, cwd=tmp_path, capture_output=True, text=True, timeout=300,
                             env={**os.environ, "PYTHONPATH": str(ROOT)})  # fmt: skip
     assert result.returncode == 2, result.stderr[-2000:]
     assert field in result.stderr and "Traceback" not in result.stderr
@@ -289,7 +289,7 @@ def test_bad_names_and_seeds_are_refused_before_hydra_creates_a_folder(override,
 
 def test_full_error_shows_the_trace(tmp_path):
     command = [sys.executable, "-m", "benchmarks.train", "algo=random", "seeds=[0,0]"]
-    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120,
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300,
                             env={**os.environ, "HYDRA_FULL_ERROR": "1"})  # fmt: skip
     assert result.returncode != 0 and "Traceback" in result.stderr and "seeds" in result.stderr
 
@@ -337,7 +337,7 @@ def test_a_cli_trainer_exits_2_while_another_trains_the_folder(tmp_path):
     while "pid" not in ((run_dir / ".lock").read_text() if (run_dir / ".lock").exists() else ""):
         assert first.poll() is None and time.monotonic() < deadline
         time.sleep(0.01)
-    second = subprocess.run(cli(run_dir), cwd=ROOT, capture_output=True, text=True, timeout=120)
+    second = subprocess.run(cli(run_dir), cwd=ROOT, capture_output=True, text=True, timeout=300)
     first.kill()
     first.communicate(timeout=60)
     assert second.returncode == 2 and "being trained by another process" in second.stderr

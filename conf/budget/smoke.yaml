@@ -8,3 +8,5 @@ eval_every: 800
 eval_episodes: 20
 eps_anneal_frames: 1600
 learning_starts: 400
+# No end-of-run absolute metric: seconds per run that CI and tuning trials do not need.
+absolute_episodes: 0

@@ -10,3 +10,5 @@ eval_episodes: 20
 eps_anneal_frames: 20_000
 learning_starts: 1_600
 checkpoint_every: 20_000
+# No end-of-run absolute metric: seconds per run that CI and tuning trials do not need.
+absolute_episodes: 0
