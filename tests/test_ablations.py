@@ -29,6 +29,7 @@ from conf.checks import ConfigValueError
 from conf.run_identity import folder_variant
 from envs import UAVSearchEnv
 from tests.conftest import compose_config
+from tests.test_train_seeds import learners_with_one_batch
 
 ROOT = Path(__file__).resolve().parents[1]
 OBS = ("agents", "observation")
@@ -164,20 +165,7 @@ def test_the_vmapped_loss_of_each_ablation_equals_its_loss_module(override):
     """The stacked `seeds=[...]` path (plain tensors, positional unpacking of the network)
     computes what the single-seed TorchRL loss computes, seed by seed."""
     cfg = compose_config("algo=podqn", *SMOKE, override)
-    parts = []
-    for seed in (0, 1):
-        torch.manual_seed(seed)
-        env = components.make_env(cfg, 8, seed, "cpu")
-        algo = PODQN(cfg.algo, env)
-        actor, _, policy = components.make_policy(algo, "cpu")
-        buffer = components.make_replay_buffer(cfg, algo, "cpu")
-        loss, updater, optimizer = components.make_learner(cfg, algo, actor, "cpu")
-        collector = components.make_collector(
-            components.with_transforms(env, algo), policy, 8 * cfg.env.t_limit, 1, "cpu"
-        )
-        buffer.extend(components.replay_episodes(next(iter(collector)), algo))
-        collector.shutdown()
-        parts.append((algo, buffer, loss, updater, optimizer))
+    parts = learners_with_one_batch(cfg)
     algo = parts[0][0]
     sampler = RandomSampler if override == "algo.recurrent=false" else SliceSampler
     assert isinstance(parts[0][1].sampler, sampler)

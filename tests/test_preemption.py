@@ -130,18 +130,24 @@ def cli(run_dir: Path) -> list[str]:
     ]  # fmt: skip
 
 
+def launch_until_checkpoint(command: list[str], run_dir: Path, **popen) -> subprocess.Popen:
+    """Start a CLI run; return once its first checkpoint exists (or it ended)."""
+    process = subprocess.Popen(command, cwd=ROOT, **popen)
+    deadline = time.monotonic() + 240
+    while not (run_dir / "checkpoint.pt").exists() and process.poll() is None:
+        assert time.monotonic() < deadline, "no checkpoint within 240 s"
+        time.sleep(0.01)
+    return process
+
+
 def test_sigusr2_stops_a_cli_run_which_the_same_command_resumes_exactly(tmp_path):
     reference = subprocess.run(cli(tmp_path / "reference"), cwd=ROOT, capture_output=True,
                                text=True, timeout=300)  # fmt: skip
     assert reference.returncode == 0, reference.stderr[-2000:]
 
     run_dir = tmp_path / "preempted"
-    process = subprocess.Popen(cli(run_dir), cwd=ROOT, stdout=subprocess.PIPE,
-                               stderr=subprocess.PIPE, text=True)  # fmt: skip
-    deadline = time.monotonic() + 240
-    while not (run_dir / "checkpoint.pt").exists() and process.poll() is None:
-        assert time.monotonic() < deadline, "no checkpoint within 240 s"
-        time.sleep(0.01)
+    process = launch_until_checkpoint(cli(run_dir), run_dir, stdout=subprocess.PIPE,
+                                      stderr=subprocess.PIPE, text=True)  # fmt: skip
     process.send_signal(signal.SIGUSR2)
     _, stderr = process.communicate(timeout=240)
     assert process.returncode != 0, "the run finished before the signal arrived"

@@ -24,6 +24,7 @@ from conf.checks import ConfigValueError
 from conf.resources import ResourceError, check_memory, estimate_memory
 from envs import ConfigError, EnvConfig, UAVSearchEnv
 from tests.conftest import compose_config
+from tests.test_preemption import launch_until_checkpoint
 from tests.test_report import learning_curve, make_run
 from tests.test_train import read_csv
 
@@ -181,12 +182,9 @@ def test_kill_9_mid_run_then_rerun_gives_the_uninterrupted_files(tmp_path):
                                text=True, timeout=300)  # fmt: skip
     assert reference.returncode == 0, reference.stderr[-2000:]
     run_dir = tmp_path / "killed"
-    process = subprocess.Popen(cli(run_dir), cwd=ROOT, stdout=subprocess.DEVNULL,
-                               stderr=subprocess.PIPE)  # fmt: skip
-    deadline = time.monotonic() + 240
-    while process.poll() is None and not (run_dir / "checkpoint.pt").exists():
-        assert time.monotonic() < deadline, "no checkpoint within 240 s"
-        time.sleep(0.01)
+    process = launch_until_checkpoint(
+        cli(run_dir), run_dir, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE
+    )
     time.sleep(0.3)  # somewhere in the next batch or write
     process.send_signal(signal.SIGKILL)
     process.communicate(timeout=60)

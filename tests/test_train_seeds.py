@@ -123,14 +123,14 @@ def test_gru_sequence_equals_nn_gru():
     torch.testing.assert_close(gru_sequence(x, gru), gru(x)[0])
 
 
-@pytest.mark.parametrize("algo", LEARNERS)
-def test_the_vmapped_loss_of_each_seed_equals_its_loss_module(algo):
-    cfg = compose_config(f"algo={algo}", "budget=smoke", "algo.batch_episodes=4")
+def learners_with_one_batch(cfg, seeds=(0, 1)) -> list[tuple]:
+    """(algorithm, buffer, loss, target updater, optimizer) per seed, each built as a cell
+    builds it and its buffer holding one collected batch of 8 episodes."""
     parts = []
-    for seed in (0, 1):
+    for seed in seeds:
         torch.manual_seed(seed)
         env = components.make_env(cfg, 8, seed, "cpu")
-        spec = get_algorithm(algo)(cfg.algo, env)
+        spec = get_algorithm(cfg.algo.name)(cfg.algo, env)
         actor, _, policy = components.make_policy(spec, "cpu")
         buffer = components.make_replay_buffer(cfg, spec, "cpu")
         loss, updater, optimizer = components.make_learner(cfg, spec, actor, "cpu")
@@ -140,6 +140,13 @@ def test_the_vmapped_loss_of_each_seed_equals_its_loss_module(algo):
         buffer.extend(components.replay_episodes(next(iter(collector)), spec))
         collector.shutdown()
         parts.append((spec, buffer, loss, updater, optimizer))
+    return parts
+
+
+@pytest.mark.parametrize("algo", LEARNERS)
+def test_the_vmapped_loss_of_each_seed_equals_its_loss_module(algo):
+    cfg = compose_config(f"algo={algo}", "budget=smoke", "algo.batch_episodes=4")
+    parts = learners_with_one_batch(cfg)
     stack = StackedUpdate(parts[0][0], cfg, *[[p[i] for p in parts] for i in (2, 4, 3)])
     samples = [components.sample_batch(p[0], p[1], cfg) for p in parts]
     expected = torch.stack([p[2](sample)["loss"] for p, sample in zip(parts, samples, strict=True)])
