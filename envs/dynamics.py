@@ -9,7 +9,6 @@ Shapes: positions `[B, n, 2]`, yaw `[B, n]`, targets `[B, m, 2]`, found `[B, m]`
 
 from __future__ import annotations
 
-import functools
 import math
 from typing import NamedTuple
 
@@ -41,7 +40,9 @@ def pairwise_offsets(positions: torch.Tensor) -> tuple[torch.Tensor, torch.Tenso
     return offsets, torch.linalg.vector_norm(offsets, dim=-1)
 
 
-def repulsion(positions: torch.Tensor, config: EnvConfig) -> torch.Tensor:
+def repulsion(
+    positions: torch.Tensor, config: EnvConfig, constants: StepConstants | None = None
+) -> torch.Tensor:
     """Artificial potential field push `[B, n, 2]` from the positions at step start (Eq. 23).
 
     UAV i is pushed away from every other UAV j with d_ij <= rho0 along (p_i - p_j)/d_ij,
@@ -49,47 +50,64 @@ def repulsion(positions: torch.Tensor, config: EnvConfig) -> torch.Tensor:
     direction they would have if UAV k sat at angle 2*pi*k/n on a vanishingly small
     circle, so coincident UAVs separate deterministically and the result is never NaN.
     """
-    n = positions.shape[-2]
+    constants = constants or step_constants(positions.shape[-2], positions.device, positions.dtype)
     offsets, distances = pairwise_offsets(positions)
-    fallback = _coincident_directions(n, positions.device, positions.dtype)
     coincident = (distances == 0).unsqueeze(-1)
     directions = torch.where(
-        coincident, fallback.expand_as(offsets), offsets / distances.clamp_min(1e-12).unsqueeze(-1)
+        coincident,
+        constants.coincident.expand_as(offsets),
+        offsets / distances.clamp_min(1e-12).unsqueeze(-1),
     )
-    active = (distances <= config.rho0) & _not_self(n, positions.device)
+    active = (distances <= config.rho0) & constants.not_self
     magnitude = config.mu * config.speed / distances.clamp_min(config.d_min)
     weights = torch.where(active, magnitude, torch.zeros_like(magnitude)).unsqueeze(-1)
     return (weights * directions).sum(dim=-2)
 
 
-# Per-step constants, built once per (n, device, dtype) instead of on every step.
-@functools.lru_cache(maxsize=64)
-def _not_self(n: int, device: torch.device) -> torch.Tensor:
-    return ~torch.eye(n, dtype=torch.bool, device=device)
+class StepConstants(NamedTuple):
+    """The per-step constant tensors of `move` / `score_step` for n UAVs on one device.
+
+    Built once at env construction (`UAVSearchEnv` keeps one and rebuilds it on `to`) and
+    passed in, so a step creates no tensors from Python values and reads no cache:
+    `torch.compile` traces it without a guard on a cache's state. Functions called
+    without one build it on the spot (same values, so the same results).
+    """
+
+    yaw_deltas: torch.Tensor  # [3] action index -> yaw change
+    not_self: torch.Tensor  # [n, n] bool, False on the diagonal
+    coincident: torch.Tensor  # [n, n, 2] push directions of coincident UAVs
 
 
-@functools.lru_cache(maxsize=64)
-def _coincident_directions(n: int, device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    """Unit push directions `[n, n, 2]` for coincident UAVs (UAV k at angle 2*pi*k/n)."""
+def step_constants(
+    n: int, device: torch.device | str = "cpu", dtype: torch.dtype = torch.float32
+) -> StepConstants:
+    """`StepConstants` for n UAVs: UAV k of a coincident group sits at angle 2*pi*k/n."""
     angles = 2 * math.pi * torch.arange(n, device=device).to(dtype) / n
     circle = torch.stack((torch.cos(angles), torch.sin(angles)), dim=-1)
     fallback = circle.unsqueeze(-2) - circle.unsqueeze(-3)  # nonzero off-diagonal
-    return fallback / torch.linalg.vector_norm(fallback, dim=-1, keepdim=True).clamp_min(1e-12)
-
-
-@functools.lru_cache(maxsize=16)
-def _yaw_deltas(device: torch.device, dtype: torch.dtype) -> torch.Tensor:
-    return torch.tensor(YAW_DELTAS, dtype=dtype, device=device)
+    coincident = fallback / torch.linalg.vector_norm(fallback, dim=-1, keepdim=True).clamp_min(
+        1e-12
+    )
+    return StepConstants(
+        yaw_deltas=torch.tensor(YAW_DELTAS, dtype=dtype, device=device),
+        not_self=~torch.eye(n, dtype=torch.bool, device=device),
+        coincident=coincident,
+    )
 
 
 def move(
-    positions: torch.Tensor, yaw: torch.Tensor, action: torch.Tensor, config: EnvConfig
+    positions: torch.Tensor,
+    yaw: torch.Tensor,
+    action: torch.Tensor,
+    config: EnvConfig,
+    constants: StepConstants | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """One synchronous step: turn, then fly v along the new yaw plus the repulsion."""
-    new_yaw = wrap_angle(yaw + _yaw_deltas(yaw.device, yaw.dtype)[action.long()])
+    constants = constants or step_constants(positions.shape[-2], positions.device, positions.dtype)
+    new_yaw = wrap_angle(yaw + constants.yaw_deltas[action.long()])
     velocity = config.speed * torch.stack((torch.cos(new_yaw), torch.sin(new_yaw)), dim=-1)
     if config.apf and positions.shape[-2] > 1:
-        velocity = velocity + repulsion(positions, config)
+        velocity = velocity + repulsion(positions, config, constants)
     return positions + velocity, new_yaw
 
 
@@ -105,7 +123,11 @@ class StepOutcome(NamedTuple):
 
 
 def score_step(
-    positions: torch.Tensor, targets: torch.Tensor, found: torch.Tensor, config: EnvConfig
+    positions: torch.Tensor,
+    targets: torch.Tensor,
+    found: torch.Tensor,
+    config: EnvConfig,
+    constants: StepConstants | None = None,
 ) -> StepOutcome:
     """Detection, per-UAV credit and the four-part reward after a move (SPEC §2.4)."""
     n = positions.shape[-2]
@@ -119,10 +141,9 @@ def score_step(
     x, y = positions[..., 0], positions[..., 1]
     outside = (x < 0) | (x > config.width) | (y < 0) | (y > config.height)
     if n > 1:
+        not_self = (constants or step_constants(n, positions.device, positions.dtype)).not_self
         _, distances = pairwise_offsets(positions)
-        colliding = ((distances < config.collision_distance) & _not_self(n, positions.device)).any(
-            dim=-1
-        )
+        colliding = ((distances < config.collision_distance) & not_self).any(dim=-1)
     else:
         colliding = torch.zeros_like(outside)
     reward = (
@@ -241,13 +262,8 @@ def shift_bounds(listed: torch.Tensor, config: EnvConfig) -> tuple[torch.Tensor,
 
 
 def _map_size(config: EnvConfig, like: torch.Tensor) -> torch.Tensor:
-    """(width, height) `[2]` on `like`'s device and dtype (cached: resets call it often)."""
-    return _size_tensor(float(config.width), float(config.height), like.device, like.dtype)
-
-
-@functools.lru_cache(maxsize=64)
-def _size_tensor(width: float, height: float, device: torch.device, dtype: torch.dtype):
-    return torch.tensor([width, height], device=device, dtype=dtype)
+    """(width, height) `[2]` on `like`'s device and dtype (a constant to `torch.compile`)."""
+    return torch.tensor((config.width, config.height), device=like.device, dtype=like.dtype)
 
 
 def random_walk(

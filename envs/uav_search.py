@@ -98,6 +98,7 @@ class UAVSearchEnv(EnvBase):
         self.n_uavs, self.n_targets = config.n_uavs, listed.shape[0]
         self.obs_dim = dynamics.observation_dim(config, self.n_targets)
         self._order = dynamics.teammate_order(self.n_uavs, self.device)
+        self._constants = dynamics.step_constants(self.n_uavs, self.device)
         self._make_specs()
         self._generator = generator
         self.set_seed(seed)
@@ -185,6 +186,7 @@ class UAVSearchEnv(EnvBase):
         self.listed_targets = self.listed_targets.to(device)
         self.determinate = self.determinate.to(device)
         self._order = self._order.to(device)
+        self._constants = dynamics.step_constants(self.n_uavs, device)
         self._generator = generator
         return self
 
@@ -250,11 +252,13 @@ class UAVSearchEnv(EnvBase):
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         cfg, world = self.config, self.world
         action = tensordict.get(("agents", "action"))
-        positions, yaw = dynamics.move(world["positions"], world["yaw"], action, cfg)
+        positions, yaw = dynamics.move(
+            world["positions"], world["yaw"], action, cfg, self._constants
+        )
         targets = world["targets"]
         if cfg.target_speed > 0:
             targets = dynamics.random_walk(targets, cfg, self._generator)
-        outcome = dynamics.score_step(positions, targets, world["found"], cfg)
+        outcome = dynamics.score_step(positions, targets, world["found"], cfg, self._constants)
         team_reward = outcome.agent_reward.sum(dim=-1)
         world.update(
             positions=positions,
