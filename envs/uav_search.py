@@ -238,16 +238,40 @@ class UAVSearchEnv(EnvBase):
     # -- EnvBase hooks -----------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is None or bool(mask.all()):
-            self.world = self._fresh_world()
-        else:
-            rows = mask.reshape(-1).nonzero().squeeze(-1)
-            # Draw fresh state only for the rows being reset: cheap, and independent of B.
-            fresh = self._fresh_world(batch=rows.numel())
-            for key, value in fresh.items():
-                self.world[key] = self.world[key].index_copy(0, rows, value)
+        self._redraw(mask)
         not_done = torch.zeros(self.batch_size[0], dtype=torch.bool, device=self.device)
         return self._observation(done=not_done)
+
+    @torch.compiler.disable
+    def _redraw(self, mask: torch.Tensor | None) -> None:
+        """Fresh worlds for the rows of `mask` `[B, 1]` (all rows if None), drawn eagerly.
+
+        Kept out of a compiled step (`compile_env`): the draws use the env's
+        `torch.Generator`, which dynamo cannot trace, and how many rows reset varies,
+        so tracing it would break the graph and recompile for each count. Run eagerly,
+        a compiled env draws exactly the numbers the eager one draws.
+        """
+        if mask is None or bool(mask.all()):
+            self.world = self._fresh_world()
+            return
+        rows = mask.reshape(-1).nonzero().squeeze(-1)
+        # Draw fresh state only for the rows being reset: cheap, and independent of B.
+        fresh = self._fresh_world(batch=rows.numel())
+        for key, value in fresh.items():
+            self.world[key] = self.world[key].index_copy(0, rows, value)
+
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """`EnvBase.maybe_reset` for the env's one done key: reset the rows that are done.
+
+        The same as TorchRL's (`any_done` writes "_reset" = done, then a partial reset),
+        with one data-dependent branch instead of two, so a compiled step breaks its
+        graph once, at the decision to reset.
+        """
+        done = tensordict.get("done")
+        if done.any():
+            tensordict.set("_reset", done.clone())
+            tensordict = self.reset(tensordict, select_reset_only=True)
+        return tensordict
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         cfg, world = self.config, self.world
