@@ -270,10 +270,18 @@ def random_walk(
     targets: torch.Tensor, config: EnvConfig, generator: torch.Generator | None
 ) -> torch.Tensor:
     """Every target steps `target_speed` in a uniform random direction, clipped to the map."""
-    angle = torch.rand(targets.shape[:-1], generator=generator, device=targets.device)
-    angle = angle * 2 * math.pi
+    angle = uniform(targets.shape[:-1], generator, targets.device) * 2 * math.pi
     step = config.target_speed * torch.stack((torch.cos(angle), torch.sin(angle)), dim=-1)
     return clip_to_map(targets + step, config)
+
+
+@torch.compiler.disable
+def uniform(
+    shape: torch.Size, generator: torch.Generator | None, device: torch.device
+) -> torch.Tensor:
+    """`torch.rand(shape)` from `generator`, always run eagerly: dynamo cannot trace a
+    `torch.Generator`, so a compiled step calls out here and draws what eager draws."""
+    return torch.rand(shape, generator=generator, device=device)
 
 
 def clip_to_map(points: torch.Tensor, config: EnvConfig) -> torch.Tensor:
