@@ -101,6 +101,12 @@ class Cell:
         cfg, device = self.cfg, self.device
         if cfg.threads > 0:
             torch.set_num_threads(cfg.threads)
+        if cfg.compile_env:
+            # Every compiled env shares TorchRL's step_and_maybe_reset code object, whose
+            # dynamo cache holds 8 entries; past that, dynamo silently runs it eagerly. A
+            # multirun job runs many configs in one process: each run starts from an
+            # empty cache, so it computes exactly what it computes alone.
+            torch._dynamo.reset()
         self.run.path.mkdir(parents=True, exist_ok=True)
         atomic_write_text(self.run.config, OmegaConf.to_yaml(self.config))
         outer = self._get_rng()
@@ -122,10 +128,10 @@ class Cell:
         # -- components --------------------------------------------------------------------
         self.base_env = make_env(cfg, budget.num_envs, cfg.seed, device)
         self.algo = algo = get_algorithm(cfg.algo.name)(cfg.algo, self.base_env)
-        env = with_transforms(self.base_env, algo)
+        env = with_transforms(self.base_env, algo, cfg.compile_env)
         self.eval_seed = cfg.seed + EVAL_SEED_OFFSET
         self.eval_env = with_transforms(
-            make_env(cfg, budget.eval_episodes, self.eval_seed, device), algo
+            make_env(cfg, budget.eval_episodes, self.eval_seed, device), algo, cfg.compile_env
         )
         self.actor, self.exploration, policy = make_policy(algo, device)
         # -- collector: every batch is num_envs fresh, whole episodes ----------------------

@@ -27,6 +27,12 @@ from algos.base import Algorithm, LearnerConfig
 from envs import UAVSearchEnv
 
 EVAL_SEED_OFFSET = 1_000_003  # eval env seed = seed + offset: never the training stream
+ENV_COMPILE = {"warmup": 1, "dynamic": False}
+"""`EnvBase.compile` kwargs for `compile_env=true`. warmup=1: the first call (straight
+after a reset) runs eagerly, dynamo traces the steady-state layout. dynamic=False: one
+static graph per batch size (the training and the evaluation env each get theirs).
+fullgraph is impossible: the decision to reset is data-dependent and the reset's draws
+run eagerly (README, "Compiled env")."""
 
 
 class DivergenceError(RuntimeError):
@@ -46,9 +52,13 @@ def make_env(cfg, num_envs: int, seed: int, device) -> UAVSearchEnv:
     return UAVSearchEnv(num_envs=num_envs, device=device, seed=seed, config=cfg.env)
 
 
-def with_transforms(env: UAVSearchEnv, algo: Algorithm) -> EnvBase:
+def with_transforms(env: UAVSearchEnv, algo: Algorithm, compile_env: bool = False) -> EnvBase:
+    """The env the collector or the evaluation steps: `env` with the algorithm's
+    transforms, its step_and_maybe_reset compiled by TorchRL if `compile_env` (the
+    outermost env is compiled: a TransformedEnv calls its base env's `_step` directly)."""
     transforms = algo.env_transforms()
-    return TransformedEnv(env, Compose(*transforms)) if transforms else env
+    outer = TransformedEnv(env, Compose(*transforms)) if transforms else env
+    return outer.compile(**ENV_COMPILE) if compile_env else outer
 
 
 def first_episodes(batch: TensorDictBase) -> TensorDictBase:

@@ -78,7 +78,9 @@ def measure(
         # The trainer checkpoints the loss module, whose parameters are the actor's.
         loss_module, _, _ = components.make_learner(cfg, algo, actor, device)
         loss_module.load_state_dict(checkpoint["loss"])
-    metrics = evaluate(actor, components.with_transforms(env, algo), seed, cfg.env.t_limit)
+    metrics = evaluate(
+        actor, components.with_transforms(env, algo, cfg.compile_env), seed, cfg.env.t_limit
+    )
     return {m: float(metrics[m]) for m in METRICS}
 
 

@@ -279,7 +279,7 @@ def play(policy: ReplayPolicy, episodes: int, seed: int | None = None) -> Replay
     # Batch rows draw from one generator, so row k depends on the batch size: keep the
     # evaluation's unless more episodes are asked for.
     batch = max(cfg.budget.eval_episodes, episodes)
-    env = with_transforms(make_env(cfg, batch, env_seed, device), policy.algo)
+    env = with_transforms(make_env(cfg, batch, env_seed, device), policy.algo, cfg.compile_env)
     torch.manual_seed(env_seed)  # the random policy's actions: reproducible replays
     rollout = greedy_rollout(policy.actor, env, env_seed, cfg.env.t_limit)
     stats = episode_stats(rollout).cpu()

@@ -254,7 +254,7 @@ def measure_cell(
 
     base_env = components.make_env(cfg, budget.num_envs, cfg.seed, device)
     algo = get_algorithm(cfg.algo.name)(cfg.algo, base_env)
-    env = components.with_transforms(base_env, algo)
+    env = components.with_transforms(base_env, algo, cfg.compile_env)
     actor, exploration, policy = components.make_policy(algo, device)
     frames_per_batch = budget.num_envs * t_limit
     buffer = components.make_replay_buffer(cfg, algo, device) if algo.learns else None

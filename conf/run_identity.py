@@ -32,6 +32,14 @@ PRESENTATION_KEYS = (
 )
 """Dotted keys (or whole sections) that never change a run's numbers."""
 
+DEFAULTS_AS_ABSENT = {"compile_env": False}
+"""Result keys added after runs were recorded, with the value every earlier run had.
+
+A key at that value counts as absent, so a config recorded before the key existed and
+one that spells out the default are the same experiment (same fingerprint, no
+difference), while any other value (e.g. `compile_env=true`: a compiled env's floats
+differ from the eager env's in the last bits) is a difference and a new fingerprint."""
+
 PATH_KEYS = ("algo", "env", "budget", "env.n_uavs", "seed", "seeds")
 """Overrides already spelled out by the run folder's path."""
 
@@ -59,8 +67,13 @@ def _is_presentation(key: str) -> bool:
 
 
 def result_config(config: Mapping[str, Any]) -> dict[str, Any]:
-    """The flattened config without presentation keys: what decides a run's numbers."""
-    return {k: v for k, v in flatten(config).items() if not _is_presentation(k)}
+    """The flattened config without presentation keys and without `DEFAULTS_AS_ABSENT`
+    keys at their default: what decides a run's numbers."""
+    return {
+        k: v
+        for k, v in flatten(config).items()
+        if not _is_presentation(k) and not (k in DEFAULTS_AS_ABSENT and v == DEFAULTS_AS_ABSENT[k])
+    }
 
 
 def config_differences(

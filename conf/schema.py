@@ -105,6 +105,10 @@ class TrainConfig:
     """Show a tqdm progress bar."""
     overwrite: bool = False
     """Replace a run folder recorded with another config: the old one is moved aside, not deleted."""
+    compile_env: bool = False
+    """Compile the env's step_and_maybe_reset with torch.compile (TorchRL's
+    `EnvBase.compile`) for collection and evaluation. Not bit-identical to eager (floats
+    differ in the last bits), so it is a result key: see README, "Compiled env"."""
     seeds: list[int] = field(default_factory=list)
     """Train these seeds side by side in this job (one vmapped update), each in its own
     seed<s> folder beside the job's, as single runs would write them; empty: just `seed`."""
@@ -116,6 +120,7 @@ class TrainConfig:
         "threads": nonnegative_int(),
         "progress": Rule("bool"),
         "overwrite": Rule("bool"),
+        "compile_env": Rule("bool"),
         "seeds": Rule("int_list", low=0),
     }
 

@@ -2,9 +2,15 @@
 
 from __future__ import annotations
 
+import json
+from pathlib import Path
+
 import pytest
+import yaml
 
 from conf.run_identity import config_differences, fingerprint, folder_variant
+
+RESULTS = Path(__file__).resolve().parents[1] / "results"
 
 BASE = {
     "seed": 0,
@@ -79,3 +85,32 @@ def test_long_variants_stay_short_and_distinct():
 def test_unknown_variant_group_fails():
     with pytest.raises(ValueError, match="variant group must be one of"):
         folder_variant([], "hydra")
+
+
+def test_compile_env_at_its_default_is_the_same_experiment_as_an_older_config():
+    """Configs recorded before `compile_env` existed lack it: false equals absent, true
+    (a compiled env's floats differ in the last bits) is another experiment."""
+    assert config_differences(BASE, changed(compile_env=False)) == []
+    assert fingerprint(changed(compile_env=False)) == fingerprint(BASE)
+    assert config_differences(BASE, changed(compile_env=True)) == [
+        ("compile_env", "<absent>", True)
+    ]
+    assert config_differences(changed(compile_env=False), changed(compile_env=True)) == [
+        ("compile_env", "<absent>", True)
+    ]
+    assert fingerprint(changed(compile_env=True)) != fingerprint(BASE)
+
+
+def test_committed_runs_keep_their_fingerprint_under_todays_config():
+    """Every committed run folder: its recorded fingerprint is what its config.yaml gives,
+    with and without today's default `compile_env: false` spelled out, and the config
+    composed today for it reports no difference from the recorded one on that key."""
+    summaries = sorted(RESULTS.rglob("summary.json"))
+    assert summaries, "no committed runs under results/"
+    for summary in summaries:
+        recorded = yaml.safe_load((summary.parent / "config.yaml").read_text())
+        expected = json.loads(summary.read_text())["fingerprint"]
+        assert "compile_env" not in recorded
+        assert fingerprint(recorded) == expected, summary
+        assert fingerprint({**recorded, "compile_env": False}) == expected, summary
+        assert config_differences(recorded, {**recorded, "compile_env": False}) == []

@@ -1,0 +1,159 @@
+"""The compiled env (`compile_env=true`, TorchRL's `EnvBase.compile`) against the eager one.
+
+For the same seed and actions, every scenario, layout and observation preset: discrete
+outcomes (found, collisions, out of bounds, done, resets) identical and floats within
+`FLOAT_TOL` over full episodes with partial and full resets; after warm-up no step,
+partial reset or `_reset` mask recompiles; the step itself has no graph break.
+Compiling costs seconds per config: each config is compiled once, on a small batch, and
+the module is one xdist group (one worker holds the compiles).
+"""
+
+from __future__ import annotations
+
+import pytest
+import torch
+import torch._dynamo
+import yaml
+from omegaconf import OmegaConf
+from tensordict import TensorDictBase
+from torch._dynamo.utils import counters
+from torchrl.envs import TransformedEnv
+
+from algos import trainer
+from algos.base import AlgoConfig
+from algos.components import ENV_COMPILE, with_transforms
+from algos.evaluation import greedy_rollout
+from algos.registry import get_algorithm
+from conf.run_identity import fingerprint, folder_variant
+from envs import UAVSearchEnv
+from tests.conftest import compose_config
+
+pytestmark = pytest.mark.xdist_group("compiled_env")
+
+BATCH, N_UAVS, SEED = 12, 3, 7
+T_LIMIT = 50
+# Rows start at staggered step counts, so episodes end at different steps: partial resets.
+STAGGER = torch.tensor([0, 0, 0, 10, 10, 20, 20, 20, 30, 40, 45, 49])
+FLOAT_TOL = 1e-4
+"""Largest |compiled - eager| allowed on float outputs (positions reach 50 in float32,
+where one ulp is 4e-6; observations and state are positions / 50)."""
+CONFIGS = {
+    "paper": {"spawn": "corner", "layout": "fixed"},
+    "search-local": {"spawn": "random", "layout": "fixed", "obs": "local"},
+    "unknown-team-id": {"spawn": "random", "layout": "shifted", "obs": "team", "agent_id": True},
+    "dynamic": {"spawn": "random", "layout": "fixed", "target_speed": 0.3},
+    "uniform-edge": {"spawn": "edge", "layout": "uniform"},
+}
+
+
+def actions(steps: int) -> torch.Tensor:
+    generator = torch.Generator().manual_seed(SEED)
+    return torch.randint(0, 3, (steps, BATCH, N_UAVS), generator=generator)
+
+
+def play(env: UAVSearchEnv, steps: int, start_t: torch.Tensor | int = STAGGER) -> list:
+    """`steps` of step_and_maybe_reset from a fresh reset whose rows start at step
+    `start_t`; [next, reset tensordict] per step."""
+    env.set_seed(SEED)
+    tensordict = env.reset()
+    env.set_world(t=start_t)
+    out = []
+    for action in actions(steps):
+        tensordict.set(("agents", "action"), action)
+        stepped, tensordict = env.step_and_maybe_reset(tensordict)
+        out.append(stepped.get("next").clone())
+        out.append(tensordict.exclude(("agents", "action")).clone())
+    return out
+
+
+def build(name: str) -> tuple[UAVSearchEnv, UAVSearchEnv]:
+    """(eager env, compiled env) of config `name`, from an empty dynamo cache: a training
+    process compiles one config (`Cell.start` resets the cache for each run)."""
+    torch._dynamo.reset()
+    make = {"num_envs": BATCH, "n_uavs": N_UAVS, "seed": SEED, **CONFIGS[name]}
+    return UAVSearchEnv(**make), UAVSearchEnv(**make, compile=ENV_COMPILE)
+
+
+def compare(eager: list[TensorDictBase], compiled: list[TensorDictBase]) -> float:
+    """Assert discrete leaves equal and float leaves close; return the largest float gap."""
+    worst = 0.0
+    for step, (a, b) in enumerate(zip(eager, compiled, strict=True)):
+        assert set(a.keys(True, True)) == set(b.keys(True, True)), step
+        for key in a.keys(True, True):
+            x, y = a.get(key), b.get(key)
+            if x.is_floating_point():
+                gap = (x - y).abs().max().item() if x.numel() else 0.0
+                assert gap <= FLOAT_TOL, (step, key, gap)
+                worst = max(worst, gap)
+            else:
+                assert torch.equal(x, y), (step, key)
+    return worst
+
+
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_compiled_equals_eager_over_full_episodes_and_never_recompiles(name):
+    eager_env, compiled_env = build(name)
+    steps = 2 * T_LIMIT + 10
+    eager = play(eager_env, steps)
+    compare(eager, play(compiled_env, steps))  # compiles, then partial resets
+    done = [td.get("done").reshape(-1) for td in eager[0::2]]
+    assert sum(bool(d.any()) for d in done) >= 6  # episodes ended at several steps
+    assert len({tuple(d.tolist()) for d in done if d.any()}) >= 4  # different masks
+    # Every row truncates at the first step: the full-reset path.
+    full = play(eager_env, T_LIMIT + 2, start_t=T_LIMIT - 1)
+    assert bool(full[0].get("done").all())
+    compare(full, play(compiled_env, T_LIMIT + 2, start_t=T_LIMIT - 1))
+    # Warmed up: new masks, full resets and reset() calls compile nothing more.
+    before = dict(counters["stats"])
+    with torch._dynamo.config.patch(error_on_recompile=True):
+        again = play(compiled_env, steps)
+        again_full = play(compiled_env, T_LIMIT + 2, start_t=T_LIMIT - 1)
+    assert dict(counters["stats"]) == before
+    compare(eager, again)
+    compare(full, again_full)
+
+
+def test_the_step_has_no_graph_break():
+    """torch._dynamo.explain of one compiled-env step: the only break is the decision
+    to reset (a data-dependent branch in maybe_reset), none in _step."""
+    _, compiled_env = build("paper")
+    tensordict = compiled_env.reset()
+    tensordict.set(("agents", "action"), actions(1)[0])
+    explanation = torch._dynamo.explain(compiled_env._step_and_maybe_reset)(tensordict)
+    frames = {
+        (frame.filename.rsplit("/", 1)[-1], frame.name)
+        for reason in explanation.break_reasons
+        for frame in reason.user_stack[-1:]
+    }
+    assert frames == {("uav_search.py", "maybe_reset")}, frames
+
+
+def test_compiled_evaluation_through_transforms_equals_eager():
+    """The evaluation path: a TransformedEnv (InitTracker, primer) compiled by
+    `with_transforms`, played by a reference policy with memory (lawnmower)."""
+    torch._dynamo.reset()
+    algo_config = AlgoConfig(name="lawnmower")
+    rollouts = []
+    for compile_env in (False, True):
+        base = UAVSearchEnv(num_envs=BATCH, n_uavs=N_UAVS, seed=SEED, spawn="random")
+        algo = get_algorithm("lawnmower")(algo_config, base)
+        env = with_transforms(base, algo, compile_env)
+        assert isinstance(env, TransformedEnv)
+        rollouts.append(greedy_rollout(algo.make_actor(), env, SEED, 2 * T_LIMIT))
+    eager, compiled = rollouts
+    assert bool(eager.get(("next", "done")).any())
+    compare(list(eager.unbind(1)), list(compiled.unbind(1)))
+
+
+def test_a_compiled_training_run_records_compile_env_in_its_identity(tmp_path):
+    """CI's compiled path end to end: a smoke run with compile_env=true trains, evaluates
+    and records the key, so its fingerprint is not the eager run's."""
+    cfg = compose_config("algo=dqn", "budget=smoke", "compile_env=true", "budget.num_envs=4")
+    summary = trainer.train(cfg, tmp_path)
+    assert summary["status"] == "finished" and summary["updates"] > 0
+    assert yaml.safe_load((tmp_path / "config.yaml").read_text())["compile_env"] is True
+    eager = OmegaConf.to_container(
+        compose_config("algo=dqn", "budget=smoke", "budget.num_envs=4", typed=False)
+    )
+    assert summary["fingerprint"] != fingerprint(eager)
+    assert folder_variant(["compile_env=true"], "algo") == "@compile_env=true"
