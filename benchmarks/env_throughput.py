@@ -1,25 +1,30 @@
-"""Environment throughput: the batched TorchRL env vs its raw step math vs a PettingZoo loop.
+"""Environment throughput: the batched TorchRL env eager and compiled, its raw step math,
+and a PettingZoo loop.
 
-    python -m benchmarks.env_throughput [--out bench_out/env_throughput.csv] [--quick] [--profile]
+    python -m benchmarks.env_throughput [--out bench_out/env_throughput.csv] [--quick]
+        [--no-compile] [--device cuda] [--profile]
 
-For every (n_uavs, num_envs) cell, measured side by side in one process:
-- torchrl: `UAVSearchEnv.step_and_maybe_reset` with pre-generated uniform random actions
+For every (n_uavs, num_envs) cell, measured side by side in one process, their timed
+chunks interleaved (eager, compiled, raw, eager, ...) so a load change hits all alike:
+- eager: `UAVSearchEnv.step_and_maybe_reset` with pre-generated uniform random actions
   (the path a TorchRL collector takes, partial resets included);
+- compiled: the same env built with `compile=ENV_COMPILE`, i.e. TorchRL's
+  `EnvBase.compile` as `compile_env=true` uses it, warmed up by one whole episode (so the
+  step and the reset path are compiled) before timing; `compile_s` is that first
+  episode's extra wall time over the eager env's. Dynamo's cache is reset per cell;
 - raw: the same rules called straight from `envs.dynamics` on plain tensors (move,
   score_step, observe, and a vectorised reset of the done rows), i.e. the cost of the
-  math alone, so torchrl/raw is the price of the TorchRL wrapper;
-- pettingzoo (once per n_uavs, one episode at a time): `UAVSearchParallelEnv.step` in a
-  Python loop, the speed of a classic single-env API.
+  math alone, so eager/raw is the price of the TorchRL wrapper;
+- pettingzoo (once per n_uavs, one episode at a time, cpu): `UAVSearchParallelEnv.step`
+  in a Python loop, the speed of a classic single-env API.
 
 Each measurement warms up, then times REPEATS chunks (together at least `--min-time`
-seconds, each at least `--min-steps` steps) and reports the fastest chunk, because
-this 2-core machine is often shared with other jobs; a warning is printed when the
-load average says it is busy. When another process holds a core, torch's default
-one-thread-per-core ops stall at every parallel region (one thread waits for the
-descheduled other), and large batches slow down many-fold; `--threads 1` is then far
-steadier. Episodes of the random policy mostly truncate together at
-t_limit, so a cell shorter than t_limit steps may miss the (rare) reset step; both
-paths start from the same phase, which keeps their ratio fair.
+seconds, each at least `--min-steps` steps) and reports the fastest chunk: this 2-core
+machine is often shared, and a warning is printed when the load average says so. With
+another process on a core, torch's one-thread-per-core ops stall at every parallel
+region and large batches slow down many-fold; `--threads 1` is then far steadier.
+Episodes of the random policy mostly truncate together at t_limit, so a short cell may
+miss the reset step; all paths start from the same phase, which keeps ratios fair.
 """
 
 from __future__ import annotations
@@ -36,12 +41,13 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from algos.components import ENV_COMPILE
 from algos.run_folder import write_csv
 from benchmarks import text_table
 from envs import EnvConfig, UAVSearchEnv, UAVSearchParallelEnv, dynamics
 
 NUM_ENVS = (1, 64, 1024, 4096)
-N_UAVS = (3, 5, 50)
+N_UAVS = (3, 5, 20, 50)
 QUICK_NUM_ENVS = (1, 64)
 QUICK_N_UAVS = (3,)
 ACTION_POOL = 16  # distinct pre-generated action batches, cycled
@@ -50,13 +56,18 @@ REPEATS = 3  # timed chunks per measurement; the fastest is reported
 CSV_COLUMNS = (
     "n_uavs",
     "num_envs",
-    "torchrl_env_steps_per_s",
-    "torchrl_agent_steps_per_s",
+    "device",
+    "eager_env_steps_per_s",
+    "compiled_env_steps_per_s",
+    "compiled_over_eager",
+    "compile_s",
+    "compiled_agent_steps_per_s",
     "raw_env_steps_per_s",
-    "torchrl_over_raw",
+    "eager_over_raw",
     "pettingzoo_env_steps_per_s",
-    "speedup_vs_pettingzoo",
-    "torchrl_steps_timed",
+    "compiled_vs_pettingzoo",
+    "eager_steps_timed",
+    "compiled_steps_timed",
     "raw_steps_timed",
 )
 
@@ -71,36 +82,46 @@ class Timing:
         return self.steps / self.seconds
 
 
-def time_loop(
-    step: Callable[[int], None], min_time: float, min_steps: int, repeats: int = REPEATS
-) -> Timing:
-    """Call step(0), step(1), ... and return the fastest of `repeats` timed chunks.
+def time_loops(
+    steps: dict[str, Callable[[int], None]], min_time: float, min_steps: int, repeats=REPEATS
+) -> dict[str, Timing]:
+    """For each named step function, call it 0, 1, 2, ... and return its fastest chunk.
 
+    Chunks of the functions alternate (a, b, a, b, ...), so each side sees the same load.
     Each chunk lasts at least min_time / repeats seconds and min_steps calls. The best
     chunk, as in `timeit`, is the least disturbed by other processes on a shared machine.
     """
-    for i in range(WARMUP_STEPS):
-        step(i)
-    index, best = WARMUP_STEPS, None
+    index = dict.fromkeys(steps, WARMUP_STEPS)
+    for step in steps.values():
+        for i in range(WARMUP_STEPS):
+            step(i)
+    best: dict[str, Timing] = {}
     for _ in range(repeats):
-        steps, start = 0, time.perf_counter()
-        while True:
-            step(index)
-            index, steps = index + 1, steps + 1
-            elapsed = time.perf_counter() - start
-            if elapsed >= min_time / repeats and steps >= min_steps:
-                break
-        if best is None or steps / elapsed > best.rate:
-            best = Timing(steps, elapsed)
-    assert best is not None
+        for name, step in steps.items():
+            count, start = 0, time.perf_counter()
+            while True:
+                step(index[name])
+                index[name], count = index[name] + 1, count + 1
+                elapsed = time.perf_counter() - start
+                if elapsed >= min_time / repeats and count >= min_steps:
+                    break
+            if name not in best or count / elapsed > best[name].rate:
+                best[name] = Timing(count, elapsed)
     return best
 
 
-def random_action_pool(num_envs: int, n_uavs: int, seed: int) -> torch.Tensor:
+def time_loop(
+    step: Callable[[int], None], min_time: float, min_steps: int, repeats: int = REPEATS
+) -> Timing:
+    """`time_loops` of one function."""
+    return time_loops({"step": step}, min_time, min_steps, repeats)["step"]
+
+
+def random_action_pool(num_envs: int, n_uavs: int, seed: int, device="cpu") -> torch.Tensor:
     """`[ACTION_POOL, B, n]` uniform actions, drawn before timing so no path pays for them."""
     generator = torch.Generator().manual_seed(seed)
     shape = (ACTION_POOL, num_envs, n_uavs)
-    return torch.randint(0, len(dynamics.YAW_DELTAS), shape, generator=generator)
+    return torch.randint(0, len(dynamics.YAW_DELTAS), shape, generator=generator).to(device)
 
 
 class RawStepMath:
@@ -110,37 +131,42 @@ class RawStepMath:
     done flags, observation; rows that finished get a fresh world and a new observation.
     """
 
-    def __init__(self, config: EnvConfig, num_envs: int, seed: int):
-        self.config, self.num_envs = config, num_envs
-        self.listed, self.determinate = config.load_targets()
-        self.order = dynamics.teammate_order(config.n_uavs, torch.device("cpu"))
-        self.generator = torch.Generator().manual_seed(seed)
+    def __init__(self, config: EnvConfig, num_envs: int, seed: int, device="cpu"):
+        self.config, self.num_envs, self.device = config, num_envs, torch.device(device)
+        listed, determinate = config.load_targets()
+        self.listed, self.determinate = listed.to(self.device), determinate.to(self.device)
+        self.order = dynamics.teammate_order(config.n_uavs, self.device)
+        self.constants = dynamics.step_constants(config.n_uavs, self.device)
+        self.generator = torch.Generator(device=self.device).manual_seed(seed)
         self.world = self._fresh_world(num_envs)
 
     def _fresh_world(self, batch: int) -> dict[str, torch.Tensor]:
-        positions, yaw = dynamics.spawn(self.config, batch, self.generator, torch.device("cpu"))
+        positions, yaw = dynamics.spawn(self.config, batch, self.generator, self.device)
         targets = dynamics.place_targets(
             self.listed, self.determinate, self.config, batch, self.generator
         )
+        count = {"dtype": torch.int64, "device": self.device}
         return {
             "positions": positions,
             "yaw": yaw,
             "targets": targets,
-            "found": torch.zeros(batch, self.listed.shape[0], dtype=torch.bool),
-            "t": torch.zeros(batch, dtype=torch.int64),
-            "out_of_bounds_steps": torch.zeros(batch, dtype=torch.int64),
-            "collisions": torch.zeros(batch, dtype=torch.int64),
-            "episode_reward": torch.zeros(batch),
+            "found": torch.zeros(batch, self.listed.shape[0], dtype=torch.bool, device=self.device),
+            "t": torch.zeros(batch, **count),
+            "out_of_bounds_steps": torch.zeros(batch, **count),
+            "collisions": torch.zeros(batch, **count),
+            "episode_reward": torch.zeros(batch, device=self.device),
         }
 
     def step(self, action: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """One step of every env; returns (observation, state, per-UAV reward)."""
         cfg, world = self.config, self.world
-        positions, yaw = dynamics.move(world["positions"], world["yaw"], action, cfg)
+        positions, yaw = dynamics.move(
+            world["positions"], world["yaw"], action, cfg, self.constants
+        )
         targets = world["targets"]
         if cfg.target_speed > 0:
             targets = dynamics.random_walk(targets, cfg, self.generator)
-        outcome = dynamics.score_step(positions, targets, world["found"], cfg)
+        outcome = dynamics.score_step(positions, targets, world["found"], cfg, self.constants)
         world.update(positions=positions, yaw=yaw, targets=targets, found=outcome.found)
         world["t"].add_(1)
         world["out_of_bounds_steps"].add_(outcome.outside.sum(-1))
@@ -163,9 +189,8 @@ class RawStepMath:
         return obs, state, outcome.agent_reward
 
 
-def measure_torchrl(config: EnvConfig, num_envs: int, seed: int, min_time: float, min_steps: int):
-    env = UAVSearchEnv(num_envs=num_envs, seed=seed, config=config)
-    actions = random_action_pool(num_envs, config.n_uavs, seed)
+def torchrl_stepper(env: UAVSearchEnv, actions: torch.Tensor) -> Callable[[int], None]:
+    """step(i): one `step_and_maybe_reset` of `env` with the i-th pooled action batch."""
     tensordict = env.reset()
 
     def step(i: int) -> None:
@@ -173,13 +198,34 @@ def measure_torchrl(config: EnvConfig, num_envs: int, seed: int, min_time: float
         tensordict.set(("agents", "action"), actions[i % ACTION_POOL])
         _, tensordict = env.step_and_maybe_reset(tensordict)
 
-    return time_loop(step, min_time, min_steps)
+    return step
 
 
-def measure_raw(config: EnvConfig, num_envs: int, seed: int, min_time: float, min_steps: int):
-    raw = RawStepMath(config, num_envs, seed)
-    actions = random_action_pool(num_envs, config.n_uavs, seed)
-    return time_loop(lambda i: raw.step(actions[i % ACTION_POOL]), min_time, min_steps)
+def first_episode_s(step: Callable[[int], None], steps: int) -> float:
+    start = time.perf_counter()
+    for i in range(steps):
+        step(i)
+    return time.perf_counter() - start
+
+
+def measure_cell(
+    config: EnvConfig, num_envs: int, seed: int, min_time, min_steps, compile_env, device
+) -> tuple[dict[str, Timing], float]:
+    """Fastest chunks of eager (and compiled) env and raw math; the compile time in s."""
+    actions = random_action_pool(num_envs, config.n_uavs, seed, device)
+    make = {"num_envs": num_envs, "seed": seed, "config": config, "device": device}
+    steps = {"eager": torchrl_stepper(UAVSearchEnv(**make), actions)}
+    compile_s = float("nan")
+    if compile_env:
+        torch._dynamo.reset()  # a fresh cache per cell: dynamo keeps 8 entries per code
+        steps["compiled"] = torchrl_stepper(UAVSearchEnv(**make, compile=ENV_COMPILE), actions)
+        # One whole episode each, so the compiled step and reset path are built before timing.
+        episode = config.t_limit + 1
+        compiled_first = first_episode_s(steps["compiled"], episode)
+        compile_s = compiled_first - first_episode_s(steps["eager"], episode)
+    raw = RawStepMath(config, num_envs, seed, device)
+    steps["raw"] = lambda i: raw.step(actions[i % ACTION_POOL])
+    return time_loops(steps, min_time, min_steps), compile_s
 
 
 def measure_pettingzoo(config: EnvConfig, seed: int, min_time: float, min_steps: int):
@@ -205,6 +251,8 @@ def run_grid(
     seed: int,
     min_time: float,
     min_steps: int,
+    compile_env: bool = True,
+    device: str = "cpu",
 ) -> list[dict[str, float]]:
     rows = []
     for n_uavs in n_uavs_grid:
@@ -212,21 +260,27 @@ def run_grid(
         config = EnvConfig.from_kwargs(n_uavs=n_uavs)
         pettingzoo = measure_pettingzoo(config, seed, min_time, min_steps)
         for num_envs in num_envs_grid:
-            raw = measure_raw(config, num_envs, seed, min_time, min_steps)
-            torchrl = measure_torchrl(config, num_envs, seed, min_time, min_steps)
-            torchrl_rate = torchrl.rate * num_envs
-            raw_rate = raw.rate * num_envs
+            timings, compile_s = measure_cell(
+                config, num_envs, seed, min_time, min_steps, compile_env, device
+            )
+            rate = {name: timing.rate * num_envs for name, timing in timings.items()}
+            compiled = rate.get("compiled", float("nan"))
             row = {
                 "n_uavs": n_uavs,
                 "num_envs": num_envs,
-                "torchrl_env_steps_per_s": torchrl_rate,
-                "torchrl_agent_steps_per_s": torchrl_rate * n_uavs,
-                "raw_env_steps_per_s": raw_rate,
-                "torchrl_over_raw": raw_rate / torchrl_rate,  # time ratio: wrapper cost
+                "device": device,
+                "eager_env_steps_per_s": rate["eager"],
+                "compiled_env_steps_per_s": compiled,
+                "compiled_over_eager": compiled / rate["eager"],
+                "compile_s": compile_s,
+                "compiled_agent_steps_per_s": compiled * n_uavs,
+                "raw_env_steps_per_s": rate["raw"],
+                "eager_over_raw": rate["raw"] / rate["eager"],  # time ratio: wrapper cost
                 "pettingzoo_env_steps_per_s": pettingzoo.rate,
-                "speedup_vs_pettingzoo": torchrl_rate / pettingzoo.rate,
-                "torchrl_steps_timed": torchrl.steps,
-                "raw_steps_timed": raw.steps,
+                "compiled_vs_pettingzoo": compiled / pettingzoo.rate,
+                "eager_steps_timed": timings["eager"].steps,
+                "compiled_steps_timed": timings["compiled"].steps if compile_env else 0,
+                "raw_steps_timed": timings["raw"].steps,
             }
             rows.append(row)
             print(text_table.row(TABLE, row), flush=True)
@@ -236,12 +290,14 @@ def run_grid(
 TABLE = (  # (column, title, format)
     ("n_uavs", "n_uavs", "{:>6d}"),
     ("num_envs", "num_envs", "{:>8d}"),
-    ("torchrl_env_steps_per_s", "torchrl env-steps/s", "{:>19,.0f}"),
-    ("torchrl_agent_steps_per_s", "agent-steps/s", "{:>13,.0f}"),
+    ("eager_env_steps_per_s", "eager env-steps/s", "{:>17,.0f}"),
+    ("compiled_env_steps_per_s", "compiled env-steps/s", "{:>20,.0f}"),
+    ("compiled_over_eager", "compiled/eager", "{:>14.2f}"),
+    ("compile_s", "compile s", "{:>9.1f}"),
     ("raw_env_steps_per_s", "raw env-steps/s", "{:>15,.0f}"),
-    ("torchrl_over_raw", "torchrl/raw", "{:>11.2f}"),
+    ("eager_over_raw", "eager/raw", "{:>9.2f}"),
     ("pettingzoo_env_steps_per_s", "pettingzoo steps/s", "{:>18,.0f}"),
-    ("speedup_vs_pettingzoo", "x pettingzoo", "{:>12.1f}"),
+    ("compiled_vs_pettingzoo", "compiled x pettingzoo", "{:>21.1f}"),
 )
 
 
@@ -300,6 +356,10 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
         help="torch intra-op threads (default: torch's own choice, one per core)",
     )
     parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--no-compile", action="store_true", help="skip the compiled env (no compile time)"
+    )
+    parser.add_argument("--device", default="cpu", help="cpu | cuda (envs and raw math)")
     parser.add_argument("--min-time", type=float, default=None, help="seconds per measurement")
     parser.add_argument("--min-steps", type=int, default=None, help="steps per measurement")
     args = parser.parse_args(argv)
@@ -312,14 +372,22 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
     min_steps = args.min_steps if args.min_steps is not None else (2 if args.quick else 3)
 
     print(
-        f"env throughput on {torch.get_num_threads()} torch threads (cpu), uniform random "
+        f"env throughput on {torch.get_num_threads()} torch threads ({args.device}), uniform random "
         f"actions, best of {REPEATS} chunks of >= {min_time / REPEATS:.2g} s and >= {min_steps} "
         "steps per measurement"
     )
     warn_if_busy()
     print(text_table.header(TABLE))
     started = time.perf_counter()
-    rows = run_grid(num_envs_grid, n_uavs_grid, args.seed, min_time, min_steps)
+    rows = run_grid(
+        num_envs_grid,
+        n_uavs_grid,
+        args.seed,
+        min_time,
+        min_steps,
+        compile_env=not args.no_compile,
+        device=args.device,
+    )
     write_csv(args.out, CSV_COLUMNS, rows)
     print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
     if args.profile:

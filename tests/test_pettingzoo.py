@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import csv
 import itertools
+import math
 import warnings
 
 import numpy as np
@@ -176,20 +177,20 @@ def test_demo_writes_png(tmp_path, capsys):
 
 
 def test_env_throughput_quick_csv(tmp_path):
+    """One small cell, eager and compiled side by side (one compile: a few seconds)."""
     out = tmp_path / "bench.csv"
-    env_throughput.main(["--quick", "--min-time", "0.01", "--out", str(out)])
+    env_throughput.main(["--quick", "--num-envs", "8", "--min-time", "0.01", "--out", str(out)])
     with out.open() as handle:
         rows = list(csv.DictReader(handle))
     assert tuple(rows[0]) == env_throughput.CSV_COLUMNS
-    required = {
-        "n_uavs",
-        "num_envs",
-        "torchrl_env_steps_per_s",
-        "torchrl_agent_steps_per_s",
+    assert len(rows) == len(env_throughput.QUICK_N_UAVS)
+    for key in (
+        "eager_env_steps_per_s",
+        "compiled_env_steps_per_s",
+        "compiled_over_eager",
         "raw_env_steps_per_s",
-        "torchrl_over_raw",
-        "speedup_vs_pettingzoo",
-    }
-    assert required <= set(rows[0])
-    assert len(rows) == len(env_throughput.QUICK_NUM_ENVS) * len(env_throughput.QUICK_N_UAVS)
-    assert all(float(row["torchrl_env_steps_per_s"]) > 0 for row in rows)
+        "eager_over_raw",
+        "compiled_vs_pettingzoo",
+    ):
+        assert all(float(row[key]) > 0 for row in rows), key
+    assert all(math.isfinite(float(row["compile_s"])) for row in rows)
