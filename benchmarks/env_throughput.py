@@ -11,7 +11,8 @@ chunks interleaved (eager, compiled, raw, eager, ...) so a load change hits all 
 - compiled: the same env built with `compile=ENV_COMPILE`, i.e. TorchRL's
   `EnvBase.compile` as `compile_env=true` uses it, warmed up by one whole episode (so the
   step and the reset path are compiled) before timing; `compile_s` is that first
-  episode's extra wall time over the eager env's. Dynamo's cache is reset per cell;
+  episode's extra wall time over one at the timed rate. Dynamo's cache is reset per cell
+  (inductor's on-disk cache is not: a config compiled before compiles faster);
 - raw: the same rules called straight from `envs.dynamics` on plain tensors (move,
   score_step, observe, and a vectorised reset of the done rows), i.e. the cost of the
   math alone, so eager/raw is the price of the TorchRL wrapper;
@@ -201,13 +202,6 @@ def torchrl_stepper(env: UAVSearchEnv, actions: torch.Tensor) -> Callable[[int],
     return step
 
 
-def first_episode_s(step: Callable[[int], None], steps: int) -> float:
-    start = time.perf_counter()
-    for i in range(steps):
-        step(i)
-    return time.perf_counter() - start
-
-
 def measure_cell(
     config: EnvConfig, num_envs: int, seed: int, min_time, min_steps, compile_env, device
 ) -> tuple[dict[str, Timing], float]:
@@ -215,17 +209,22 @@ def measure_cell(
     actions = random_action_pool(num_envs, config.n_uavs, seed, device)
     make = {"num_envs": num_envs, "seed": seed, "config": config, "device": device}
     steps = {"eager": torchrl_stepper(UAVSearchEnv(**make), actions)}
-    compile_s = float("nan")
+    first_episode = float("nan")
+    episode = config.t_limit + 1
     if compile_env:
         torch._dynamo.reset()  # a fresh cache per cell: dynamo keeps 8 entries per code
         steps["compiled"] = torchrl_stepper(UAVSearchEnv(**make, compile=ENV_COMPILE), actions)
-        # One whole episode each, so the compiled step and reset path are built before timing.
-        episode = config.t_limit + 1
-        compiled_first = first_episode_s(steps["compiled"], episode)
-        compile_s = compiled_first - first_episode_s(steps["eager"], episode)
+        # One whole episode, so the compiled step and reset path are built before timing.
+        start = time.perf_counter()
+        for i in range(episode):
+            steps["compiled"](i)
+        first_episode = time.perf_counter() - start
     raw = RawStepMath(config, num_envs, seed, device)
     steps["raw"] = lambda i: raw.step(actions[i % ACTION_POOL])
-    return time_loops(steps, min_time, min_steps), compile_s
+    timings = time_loops(steps, min_time, min_steps)
+    # The first episode's extra time over an episode at the compiled env's timed rate.
+    compile_s = first_episode - episode / timings["compiled"].rate if compile_env else first_episode
+    return timings, compile_s
 
 
 def measure_pettingzoo(config: EnvConfig, seed: int, min_time: float, min_steps: int):
