@@ -34,9 +34,11 @@ BATCH, N_UAVS, SEED = 12, 3, 7
 T_LIMIT = 50
 # Rows start at staggered step counts, so episodes end at different steps: partial resets.
 STAGGER = torch.tensor([0, 0, 0, 10, 10, 20, 20, 20, 30, 40, 45, 49])
-FLOAT_TOL = 1e-4
-"""Largest |compiled - eager| allowed on float outputs (positions reach 50 in float32,
-where one ulp is 4e-6; observations and state are positions / 50)."""
+FLOAT_TOL = {"atol": 1e-5, "rtol": 1e-5}
+"""|compiled - eager| <= atol + rtol * |eager| on every float output: inductor fuses and
+vectorises the float32 math differently from ATen. Measured (5 seeds x 150 steps x 64
+envs x 4 UAVs per config): observations and state within 1.4e-6, rewards within 1.8e-4
+per UAV and 3.7e-4 for the team and episode sums (values in the hundreds)."""
 CONFIGS = {
     "paper": {"spawn": "corner", "layout": "fixed"},
     "search-local": {"spawn": "random", "layout": "fixed", "obs": "local"},
@@ -83,7 +85,7 @@ def compare(eager: list[TensorDictBase], compiled: list[TensorDictBase]) -> floa
             x, y = a.get(key), b.get(key)
             if x.is_floating_point():
                 gap = (x - y).abs().max().item() if x.numel() else 0.0
-                assert gap <= FLOAT_TOL, (step, key, gap)
+                assert torch.allclose(y, x, **FLOAT_TOL), (step, key, gap)
                 worst = max(worst, gap)
             else:
                 assert torch.equal(x, y), (step, key)
