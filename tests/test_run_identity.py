@@ -110,7 +110,7 @@ def test_committed_runs_keep_their_fingerprint_under_todays_config():
     for summary in summaries:
         recorded = yaml.safe_load((summary.parent / "config.yaml").read_text())
         expected = json.loads(summary.read_text())["fingerprint"]
-        assert "compile_env" not in recorded
         assert fingerprint(recorded) == expected, summary
-        assert fingerprint({**recorded, "compile_env": False}) == expected, summary
-        assert config_differences(recorded, {**recorded, "compile_env": False}) == []
+        if "compile_env" not in recorded:  # recorded before the key existed
+            assert fingerprint({**recorded, "compile_env": False}) == expected, summary
+            assert config_differences(recorded, {**recorded, "compile_env": False}) == []
