@@ -19,6 +19,9 @@ ADDED_DEFAULTS: dict[str, Any] = {
     "algo.dueling": True,
     "algo.double": True,
     "algo.recurrent": True,
+    # Not bit-identical to the eager env (its floats differ in the last bits), so a result
+    # key; off, it is the eager env every committed run used.
+    "compile_env": False,
 }
 """Dotted key -> the value every run recorded before the key existed."""
 

@@ -98,6 +98,7 @@ class UAVSearchEnv(EnvBase):
         self.n_uavs, self.n_targets = config.n_uavs, listed.shape[0]
         self.obs_dim = dynamics.observation_dim(config, self.n_targets)
         self._order = dynamics.teammate_order(self.n_uavs, self.device)
+        self._constants = dynamics.step_constants(self.n_uavs, self.device)
         self._make_specs()
         self._generator = generator
         self.set_seed(seed)
@@ -185,6 +186,7 @@ class UAVSearchEnv(EnvBase):
         self.listed_targets = self.listed_targets.to(device)
         self.determinate = self.determinate.to(device)
         self._order = self._order.to(device)
+        self._constants = dynamics.step_constants(self.n_uavs, device)
         self._generator = generator
         return self
 
@@ -236,25 +238,51 @@ class UAVSearchEnv(EnvBase):
     # -- EnvBase hooks -----------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:
         mask = None if tensordict is None else tensordict.get("_reset", None)
-        if mask is None or bool(mask.all()):
-            self.world = self._fresh_world()
-        else:
-            rows = mask.reshape(-1).nonzero().squeeze(-1)
-            # Draw fresh state only for the rows being reset: cheap, and independent of B.
-            fresh = self._fresh_world(batch=rows.numel())
-            for key, value in fresh.items():
-                self.world[key] = self.world[key].index_copy(0, rows, value)
+        self._redraw(mask)
         not_done = torch.zeros(self.batch_size[0], dtype=torch.bool, device=self.device)
         return self._observation(done=not_done)
+
+    @torch.compiler.disable
+    def _redraw(self, mask: torch.Tensor | None) -> None:
+        """Fresh worlds for the rows of `mask` `[B, 1]` (all rows if None), drawn eagerly.
+
+        Kept out of a compiled step (`compile_env`): the draws use the env's
+        `torch.Generator`, which dynamo cannot trace, and how many rows reset varies,
+        so tracing it would break the graph and recompile for each count. Run eagerly,
+        a compiled env draws exactly the numbers the eager one draws.
+        """
+        if mask is None or bool(mask.all()):
+            self.world = self._fresh_world()
+            return
+        rows = mask.reshape(-1).nonzero().squeeze(-1)
+        # Draw fresh state only for the rows being reset: cheap, and independent of B.
+        fresh = self._fresh_world(batch=rows.numel())
+        for key, value in fresh.items():
+            self.world[key] = self.world[key].index_copy(0, rows, value)
+
+    def maybe_reset(self, tensordict: TensorDictBase) -> TensorDictBase:
+        """`EnvBase.maybe_reset` for the env's one done key: reset the rows that are done.
+
+        The same as TorchRL's (`any_done` writes "_reset" = done, then a partial reset),
+        with one data-dependent branch instead of two, so a compiled step breaks its
+        graph once, at the decision to reset.
+        """
+        done = tensordict.get("done")
+        if done.any():
+            tensordict.set("_reset", done.clone())
+            tensordict = self.reset(tensordict, select_reset_only=True)
+        return tensordict
 
     def _step(self, tensordict: TensorDictBase) -> TensorDictBase:
         cfg, world = self.config, self.world
         action = tensordict.get(("agents", "action"))
-        positions, yaw = dynamics.move(world["positions"], world["yaw"], action, cfg)
+        positions, yaw = dynamics.move(
+            world["positions"], world["yaw"], action, cfg, self._constants
+        )
         targets = world["targets"]
         if cfg.target_speed > 0:
             targets = dynamics.random_walk(targets, cfg, self._generator)
-        outcome = dynamics.score_step(positions, targets, world["found"], cfg)
+        outcome = dynamics.score_step(positions, targets, world["found"], cfg, self._constants)
         team_reward = outcome.agent_reward.sum(dim=-1)
         world.update(
             positions=positions,

@@ -13,6 +13,7 @@ from omegaconf import OmegaConf
 from algos.podqn import ABLATIONS, PODQNConfig
 from conf.added_fields import ADDED_DEFAULTS, without_added_defaults
 from conf.run_identity import ABSENT, config_differences, fingerprint, result_config
+from conf.schema import TrainConfig
 from tests.conftest import compose_config
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -20,7 +21,9 @@ RECORDED = ROOT / "results/grids/default/search/podqn/n3/seed0"
 
 
 def test_added_defaults_are_podqns_table_1_values():
-    assert {f"algo.{f}": getattr(PODQNConfig(), f) for f in ABLATIONS} == ADDED_DEFAULTS
+    ablations = {key: value for key, value in ADDED_DEFAULTS.items() if key.startswith("algo.")}
+    assert {f"algo.{f}": getattr(PODQNConfig(), f) for f in ABLATIONS} == ablations
+    assert ADDED_DEFAULTS["compile_env"] is TrainConfig().compile_env is False
 
 
 def composed_like_the_recorded_run() -> dict:
@@ -32,7 +35,9 @@ def composed_like_the_recorded_run() -> dict:
 def test_a_committed_podqn_run_differs_from_todays_default_only_by_added_defaults():
     recorded = OmegaConf.to_container(OmegaConf.load(RECORDED / "config.yaml"))
     requested = composed_like_the_recorded_run()
-    assert set(ADDED_DEFAULTS) <= {f"algo.{key}" for key in requested["algo"]}
+    added_to_algo = {key for key in ADDED_DEFAULTS if key.startswith("algo.")}
+    assert added_to_algo <= {f"algo.{key}" for key in requested["algo"]}
+    assert requested["compile_env"] is False
     assert config_differences(recorded, requested) == []
     summary = json.loads((RECORDED / "summary.json").read_text())
     assert fingerprint(requested) == summary["fingerprint"]
