@@ -19,6 +19,18 @@ ADDED_DEFAULTS: dict[str, Any] = {
     "algo.dueling": True,
     "algo.double": True,
     "algo.recurrent": True,
+    # SPEC §8 (issue 24): the realism axes, every one off as the v2 env was.
+    "env.detect_prob": 1.0,
+    "env.detect_falloff": 0.0,
+    "env.false_alarm_prob": 0.0,
+    "env.comm_range": None,
+    "env.comm_delay": 0,
+    "env.wind_speed": 0.0,
+    "env.wind_direction": None,
+    "env.wind_gust": 0.0,
+    "env.obstacles_file": "",
+    "env.a_obs": 5.0,
+    "env.r_obs": 10.0,
 }
 """Dotted key -> the value every run recorded before the key existed."""
 

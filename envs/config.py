@@ -100,8 +100,31 @@ class EnvConfig:
     """Base penalty per UAV per step spent outside the map."""
     r_col: float = 10.0
     """Base penalty per colliding UAV per step."""
+    # -- realism axes (SPEC §8); every default is "off" and leaves the env v2's bit for bit.
+    detect_prob: float = 1.0
+    """§8.1: p_d in (0, 1], probability that a UAV detects a target in sensor range."""
+    detect_falloff: float = 0.0
+    """§8.1: f in [0, 1]; the detection probability at distance d is p_d * (1 - f * d / r)."""
+    false_alarm_prob: float = 0.0
+    """§8.1: p_f in [0, 1), per UAV and step the chance of one phantom detection in c."""
+    comm_range: float | None = None
+    """§8.2: teammates farther apart than this receive nothing (None: unlimited)."""
+    comm_delay: int = 0
+    """§8.2: k >= 0 steps; a teammate's reading arrives k steps after it was made."""
+    wind_speed: float = 0.0
+    """§8.3: w >= 0, constant wind added to every UAV's displacement each step."""
+    wind_direction: float | None = None
+    """§8.3: wind heading in degrees; None draws one per episode (only when wind_speed > 0)."""
+    wind_gust: float = 0.0
+    """§8.3: s >= 0, per UAV, axis and step N(0, s^2) added to the displacement."""
+    obstacles_file: str = ""
+    """§8.4: CSV x,y,radius of no-fly discs; a bare name not found is looked up in envs/data."""
+    a_obs: float = 5.0
+    """§8.4: weight of the obstacle penalty."""
+    r_obs: float = 10.0
+    """§8.4: base penalty per UAV per step inside a disc."""
 
-    FILE_FIELDS: ClassVar[tuple[str, ...]] = ("targets_file",)
+    FILE_FIELDS: ClassVar[tuple[str, ...]] = ("targets_file", "obstacles_file")
     """Fields that name a file the env reads: its contents are part of a run's identity."""
 
     def validate(self) -> None:
@@ -114,7 +137,8 @@ class EnvConfig:
             _require(name, getattr(self, name), strictly_positive=True)
         for name in ("rho0", "mu", "target_jitter", "target_speed"):
             _require(name, getattr(self, name), strictly_positive=False)
-        for name in ("a_t", "a_out", "a_move", "a_col", "r_t", "r_all", "r_move", "r_out", "r_col"):
+        names = ("a_t", "a_out", "a_move", "a_col", "a_obs", "r_t", "r_all", "r_move", "r_out")
+        for name in (*names, "r_col", "r_obs"):
             value = getattr(self, name)
             if not isinstance(value, int | float) or not math.isfinite(value):
                 raise ConfigError(f"{name} must be a finite number, got {value!r}")
@@ -132,6 +156,7 @@ class EnvConfig:
             raise ConfigError(f"obs must be one of {OBS_PRESETS}, got {self.obs!r}")
         if self.layout not in LAYOUTS:
             raise ConfigError(f"layout must be one of {LAYOUTS}, got {self.layout!r}")
+        self._validate_realism()
         if not isinstance(self.name, str) or not NAME_PATTERN.fullmatch(self.name):
             raise ConfigError(
                 "name must be a non-empty string of letters, digits, '_' and '-' (it becomes "
@@ -161,6 +186,51 @@ class EnvConfig:
                     f"distance > rho0={self.rho0} on a {self.width} x {self.height} map (not "
                     "enough room); use fewer UAVs, a smaller rho0 or a larger map"
                 )
+
+    def _validate_realism(self) -> None:
+        """The SPEC §8 fields: ranges, and comm_* never with obs='team'."""
+        _require_in("detect_prob", self.detect_prob, 0.0, 1.0, "in (0, 1]", low_open=True)
+        _require_in("detect_falloff", self.detect_falloff, 0.0, 1.0, "in [0, 1]")
+        _require_in(
+            "false_alarm_prob", self.false_alarm_prob, 0.0, 1.0, "in [0, 1)", high_open=True
+        )
+        for name in ("wind_speed", "wind_gust"):
+            _require(name, getattr(self, name), strictly_positive=False)
+        if self.comm_range is not None:
+            _require("comm_range", self.comm_range, strictly_positive=False)
+        delay = self.comm_delay
+        if not isinstance(delay, int) or isinstance(delay, bool) or delay < 0:
+            raise ConfigError(f"comm_delay must be an integer >= 0 (steps), got {delay!r}")
+        direction = self.wind_direction
+        if direction is not None and (
+            not isinstance(direction, int | float)
+            or isinstance(direction, bool)
+            or not math.isfinite(direction)
+        ):
+            raise ConfigError(
+                f"wind_direction must be None (drawn per episode) or a finite number of "
+                f"degrees, got {direction!r}"
+            )
+        if not isinstance(self.obstacles_file, str):
+            raise ConfigError(
+                f"obstacles_file must be a path (or '' for none), got {self.obstacles_file!r}"
+            )
+        if self.obs == "team" and (self.comm_range is not None or self.comm_delay > 0):
+            raise ConfigError(
+                "comm_range and comm_delay cannot be combined with obs='team' (the shared found "
+                "flags would be a free channel); use obs='paper' or obs='local', or leave "
+                "comm_range=None and comm_delay=0"
+            )
+
+    def obstacles_path(self) -> Path | None:
+        """The obstacles file to read: as given, else a file of that name shipped in envs/data."""
+        if not self.obstacles_file:
+            return None
+        path = Path(self.obstacles_file).expanduser()
+        if path.is_file() or path.name != self.obstacles_file:
+            return path
+        shipped = resources.files("envs.data").joinpath(self.obstacles_file)
+        return Path(str(shipped)) if shipped.is_file() else path
 
     def load_targets(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Positions [m, 2] (float32) and determinate flags [m] (bool) from the targets file."""
@@ -198,6 +268,25 @@ def _require(name: str, value, *, strictly_positive: bool) -> None:
     if not ok:
         bound = "> 0" if strictly_positive else ">= 0"
         raise ConfigError(f"{name} must be a finite number {bound}, got {value!r}")
+
+
+def _require_in(
+    name: str,
+    value,
+    low: float,
+    high: float,
+    allowed: str,
+    *,
+    low_open: bool = False,
+    high_open: bool = False,
+) -> None:
+    ok = isinstance(value, int | float) and not isinstance(value, bool) and math.isfinite(value)
+    if ok:
+        ok = (value > low if low_open else value >= low) and (
+            value < high if high_open else value <= high
+        )
+    if not ok:
+        raise ConfigError(f"{name} must be a number {allowed}, got {value!r}")
 
 
 def _corner_capacity(width: float, height: float) -> int:

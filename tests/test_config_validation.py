@@ -39,11 +39,18 @@ ACCEPTED = {
     ("env", "mu", 0): "no repulsion",
     ("env", "target_jitter", 0): "indeterminate targets stay as listed",
     ("env", "target_speed", 0): "static targets",
+    # env, SPEC §8: the realism axes' off values.
+    ("env", "detect_falloff", 0): "no falloff with distance",
+    ("env", "false_alarm_prob", 0): "no phantom detections",
+    ("env", "comm_delay", 0): "teammates' readings arrive at once",
+    ("env", "wind_speed", 0): "no constant wind",
+    ("env", "wind_gust", 0): "no gusts",
     # top level
     ("", "seed", 0): "the default seed",
     ("", "threads", 0): "0 keeps torch's default",
 }
 FREE_SIGN = {"a_t", "a_out", "a_move", "a_col", "r_t", "r_all", "r_move", "r_out", "r_col"}
+FREE_SIGN |= {"a_obs", "r_obs"}  # SPEC §8.4's obstacle penalty, weighted like the others
 """Reward weights and magnitudes may be any finite number (e.g. a_t=0: targets pay nothing)."""
 
 
