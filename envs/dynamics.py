@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import functools
 import math
+from collections.abc import Callable
 from typing import NamedTuple
 
 import torch
@@ -23,6 +24,7 @@ from envs.config import (
     ConfigError,
     EnvConfig,
 )
+from envs.realism import inside_discs
 
 YAW_STEP = math.pi / 18  # 10 degrees per turn action [§3.1, Eq. 1]
 # Action index -> yaw change: 0 keeps the yaw, 1 turns counter-clockwise, 2 clockwise.
@@ -105,11 +107,22 @@ class StepOutcome(NamedTuple):
 
 
 def score_step(
-    positions: torch.Tensor, targets: torch.Tensor, found: torch.Tensor, config: EnvConfig
+    positions: torch.Tensor,
+    targets: torch.Tensor,
+    found: torch.Tensor,
+    config: EnvConfig,
+    detect: Callable[[torch.Tensor, torch.Tensor], torch.Tensor] | None = None,
 ) -> StepOutcome:
-    """Detection, per-UAV credit and the four-part reward after a move (SPEC §2.4)."""
+    """Detection, per-UAV credit and the four-part reward after a move (SPEC §2.4).
+
+    `detect(distances, in_range)` (SPEC §8.1 hook, `envs.realism.detect`) returns which
+    targets in range each UAV detects; None: every target in range is detected.
+    """
     n = positions.shape[-2]
-    in_range = _distances_to_targets(positions, targets) < config.sensor_range
+    distances_to_targets = _distances_to_targets(positions, targets)
+    in_range = distances_to_targets < config.sensor_range
+    if detect is not None:  # SPEC §8.1: only detected targets are found and counted
+        in_range = detect(distances_to_targets, in_range)
     newly_found = in_range.any(dim=-2) & ~found
     found_after = found | newly_found
     finders = in_range & newly_found.unsqueeze(-2)  # [B, n, m]
@@ -147,9 +160,16 @@ def targets_in_range(positions: torch.Tensor, targets: torch.Tensor, config: Env
 
 
 def spawn(
-    config: EnvConfig, batch: int, generator: torch.Generator | None, device: torch.device
+    config: EnvConfig,
+    batch: int,
+    generator: torch.Generator | None,
+    device: torch.device,
+    discs: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
-    """Initial positions `[batch, n, 2]` and yaw `[batch, n]` for the configured spawn mode."""
+    """Initial positions `[batch, n, 2]` and yaw `[batch, n]` for the configured spawn mode.
+
+    `discs` `[K, 3]` (SPEC §8.4 hook): random spawns are also redrawn out of every disc.
+    """
     n = config.n_uavs
     index = torch.arange(n, device=device, dtype=torch.float32)
     if config.spawn == "corner":
@@ -168,10 +188,10 @@ def spawn(
         xy = torch.stack((xs, torch.full_like(xs, CORNER_MARGIN)), dim=-1)
         yaw = torch.full((n,), math.pi / 2, device=device)
         return xy.expand(batch, n, 2).clone(), yaw.expand(batch, n).clone()
-    return _random_spawn(config, batch, generator, device)
+    return _random_spawn(config, batch, generator, device, discs)
 
 
-def _random_spawn(config, batch, generator, device):
+def _random_spawn(config, batch, generator, device, discs=None):
     """Uniform positions with all pairwise distances > rho0, by vectorised rejection.
 
     Each try redraws only the UAVs that are too close to a lower-indexed UAV, so a
@@ -184,6 +204,8 @@ def _random_spawn(config, batch, generator, device):
     for _ in range(RANDOM_SPAWN_TRIES):
         _, distances = pairwise_offsets(positions)
         bad = ((distances <= config.rho0) & lower).any(dim=-1)  # [B, n]
+        if discs is not None:  # SPEC §8.4: no UAV starts inside a no-fly disc
+            bad = bad | inside_discs(positions, discs)
         if not bad.any():
             break
         redraw = torch.rand((batch, n, 2), generator=generator, device=device) * scale
@@ -270,13 +292,17 @@ def readings(
     targets: torch.Tensor,
     config: EnvConfig,
     in_range: torch.Tensor | None = None,
+    count: torch.Tensor | None = None,
 ) -> torch.Tensor:
     """Each UAV's sensor reading [x/w, y/h, cos psi, sin psi, c/m] `[B, n, 5]`.
 
     `in_range` `[B, n, m]` is `score_step`'s detection mask for these positions; passing it
-    avoids computing every UAV-target distance twice per step.
+    avoids computing every UAV-target distance twice per step. `count` `[B, n]` (SPEC
+    §8.1 hook) is a noisy sensor's count c, used as given.
     """
-    if in_range is None:
+    if count is not None:
+        pass
+    elif in_range is None:
         count = targets_in_range(positions, targets, config)
     else:
         count = in_range.sum(dim=-1)
@@ -313,10 +339,11 @@ def observe(
     config: EnvConfig,
     order: torch.Tensor,
     in_range: torch.Tensor | None = None,
+    count: torch.Tensor | None = None,
 ) -> tuple[torch.Tensor, torch.Tensor]:
     """Per-UAV observations `[B, n, obs_dim]` and the global state `[B, 4n + 3m]` (Eq. 4)."""
     batch, n = yaw.shape
-    own = readings(positions, yaw, targets, config, in_range)
+    own = readings(positions, yaw, targets, config, in_range, count)
     if config.obs == "local":
         obs = own
     else:

@@ -28,7 +28,7 @@ from gymnasium import spaces
 from pettingzoo import ParallelEnv
 from tensordict import TensorDict, TensorDictBase
 
-from envs import dynamics
+from envs import dynamics, realism
 from envs.config import EnvConfig
 from envs.uav_search import STAT_KEYS, UAVSearchEnv
 
@@ -47,8 +47,11 @@ def observation_bounds(config: EnvConfig, n_targets: int) -> tuple[np.ndarray, n
     Positions are unbounded because UAVs are not clamped to the map (SPEC §2.4); cos/sin
     lie in [-1, 1]; the in-range fraction, found flags and the one-hot id in [0, 1].
     """
+    if realism.teammate_blocks(config):  # SPEC §8.2: teammate blocks of 6
+        return realism.observation_bounds(config, n_targets)
     reading_low = np.array([-np.inf, -np.inf, -1.0, -1.0, 0.0], dtype=np.float32)
-    reading_high = np.array([np.inf, np.inf, 1.0, 1.0, 1.0], dtype=np.float32)
+    top = realism.max_count_fraction(config, n_targets)  # SPEC §8.1: phantoms exceed m
+    reading_high = np.array([np.inf, np.inf, 1.0, 1.0, top], dtype=np.float32)
     readings = 1 if config.obs == "local" else config.n_uavs
     low, high = [np.tile(reading_low, readings)], [np.tile(reading_high, readings)]
     extra = (n_targets if config.obs == "team" else 0) + (config.n_uavs if config.agent_id else 0)

@@ -23,7 +23,7 @@ from torchrl._utils import _make_ordinal_device
 from torchrl.data import Categorical, Composite, Unbounded
 from torchrl.envs import EnvBase
 
-from envs import dynamics
+from envs import dynamics, realism
 from envs.config import ConfigError, EnvConfig
 
 REWARD_MODES = ("both", "agents", "team")
@@ -41,7 +41,10 @@ episodes is the success rate), steps taken, UAV-steps spent outside the map, UAV
 collision. Evaluation columns, results.csv, the tables and the curves all follow this list."""
 COUNT_METRICS = ("targets_found", "episode_length", "out_of_bounds_steps", "collisions")
 """The integer-valued ones (int64); the rest are float32."""
-STAT_KEYS = EPISODE_METRICS
+REALISM_STATS = ("obstacle_steps",)
+"""SPEC §8.4: UAV-steps spent inside a no-fly disc (always 0 without an obstacles file).
+Reported at ("stats", ...) and in the PettingZoo infos; not (yet) an eval.csv column."""
+STAT_KEYS = (*EPISODE_METRICS, *REALISM_STATS)
 WORLD_KEYS = ("positions", "yaw", "targets", "found", "t", *COUNT_METRICS[2:], "episode_reward")
 
 
@@ -98,6 +101,7 @@ class UAVSearchEnv(EnvBase):
         self.n_uavs, self.n_targets = config.n_uavs, listed.shape[0]
         self.obs_dim = dynamics.observation_dim(config, self.n_targets)
         self._order = dynamics.teammate_order(self.n_uavs, self.device)
+        self._init_realism()
         self._make_specs()
         self._generator = generator
         self.set_seed(seed)
@@ -121,9 +125,9 @@ class UAVSearchEnv(EnvBase):
             stats=Composite(
                 **{
                     key: Unbounded((B, 1), **count)
-                    if key in COUNT_METRICS
+                    if key in (*COUNT_METRICS, *REALISM_STATS)
                     else Unbounded((B, 1), device=dev)
-                    for key in EPISODE_METRICS
+                    for key in STAT_KEYS
                 },
                 shape=(B,),
                 device=dev,
@@ -185,6 +189,8 @@ class UAVSearchEnv(EnvBase):
         self.listed_targets = self.listed_targets.to(device)
         self.determinate = self.determinate.to(device)
         self._order = self._order.to(device)
+        if self.discs is not None:
+            self.discs = self.discs.to(device)
         self._generator = generator
         return self
 
@@ -202,12 +208,12 @@ class UAVSearchEnv(EnvBase):
     ) -> dict[str, torch.Tensor]:
         batch = self.batch_size[0] if batch is None else batch
         generator = self._generator if generator is None else generator
-        positions, yaw = dynamics.spawn(self.config, batch, generator, self.device)
+        positions, yaw = dynamics.spawn(self.config, batch, generator, self.device, self.discs)
         targets = dynamics.place_targets(
             self.listed_targets, self.determinate, self.config, batch, generator
         )
         zeros = torch.zeros(batch, dtype=torch.int64, device=self.device)
-        return {
+        world = {
             "positions": positions,
             "yaw": yaw,
             "targets": targets,
@@ -217,6 +223,8 @@ class UAVSearchEnv(EnvBase):
             "collisions": zeros.clone(),
             "episode_reward": torch.zeros(batch, device=self.device),
         }
+        world.update(self._fresh_realism(positions, targets, generator))
+        return world
 
     def set_world(self, **tensors: torch.Tensor) -> TensorDictBase:
         """Overwrite parts of the world (e.g. positions=[B, n, 2]) and return the observation.
@@ -251,11 +259,13 @@ class UAVSearchEnv(EnvBase):
         cfg, world = self.config, self.world
         action = tensordict.get(("agents", "action"))
         positions, yaw = dynamics.move(world["positions"], world["yaw"], action, cfg)
+        positions = self._realism_move(positions)
         targets = world["targets"]
         if cfg.target_speed > 0:
             targets = dynamics.random_walk(targets, cfg, self._generator)
-        outcome = dynamics.score_step(positions, targets, world["found"], cfg)
-        team_reward = outcome.agent_reward.sum(dim=-1)
+        outcome = dynamics.score_step(positions, targets, world["found"], cfg, self._detect)
+        agent_reward = self._realism_score(positions, outcome)
+        team_reward = agent_reward.sum(dim=-1)
         world.update(
             positions=positions,
             yaw=yaw,
@@ -272,7 +282,7 @@ class UAVSearchEnv(EnvBase):
             done=terminated | truncated, terminated=terminated, in_range=outcome.in_range
         )
         if self.rewards != "team":
-            out.set(("agents", "reward"), outcome.agent_reward.unsqueeze(-1))
+            out.set(("agents", "reward"), agent_reward.unsqueeze(-1))
         if self.rewards != "agents":
             out.set("reward", team_reward.unsqueeze(-1))
         return out
@@ -291,7 +301,10 @@ class UAVSearchEnv(EnvBase):
             world["found"],
             self.config,
             self._order,
+            count=world.get("count"),
         )
+        if realism.teammate_blocks(self.config):
+            obs = self._communicated(obs)
         terminated = done if terminated is None else terminated
         stats = {
             "targets_found": world["found"].sum(-1, keepdim=True),
@@ -300,6 +313,7 @@ class UAVSearchEnv(EnvBase):
             "episode_length": world["t"].unsqueeze(-1),
             "episode_reward": world["episode_reward"].unsqueeze(-1),
             "success_rate": world["found"].all(-1, keepdim=True).to(torch.float32),
+            "obstacle_steps": world["obstacle_steps"].unsqueeze(-1),
         }
         return TensorDict(
             {
@@ -313,6 +327,64 @@ class UAVSearchEnv(EnvBase):
             batch_size=(B,),
             device=self.device,
         )
+
+    # -- SPEC §8 hooks (the mechanics live in envs.realism; each is a no-op when off) ----
+    def _init_realism(self) -> None:
+        cfg = self.config
+        self.discs = realism.load_obstacles(cfg)
+        if self.discs is not None:
+            self.discs = self.discs.to(self.device)
+            if cfg.spawn != "random":
+                fixed, _ = dynamics.spawn(cfg, 1, None, self.device)
+                realism.check_spawn_clear(fixed, self.discs, cfg)
+        if realism.teammate_blocks(cfg):
+            self.obs_dim = realism.observation_dim(cfg)
+
+    def _fresh_realism(self, positions, targets, generator) -> dict[str, torch.Tensor]:
+        """The realism world keys of fresh episodes, drawn after spawn and targets."""
+        cfg, batch = self.config, positions.shape[0]
+        world = {"obstacle_steps": torch.zeros(batch, dtype=torch.int64, device=self.device)}
+        if realism.windy(cfg):
+            world["wind"] = realism.episode_wind(cfg, batch, generator, self.device)
+        if realism.sensor_counts(cfg):
+            world["count"] = realism.first_count(positions, targets, cfg, generator)
+        if realism.teammate_blocks(cfg):
+            world.update(realism.empty_mailbox(cfg, batch, self.device))
+        return world
+
+    def _realism_move(self, positions: torch.Tensor) -> torch.Tensor:
+        """Wind drift and the discs' repulsion (from the positions at step start)."""
+        cfg, world = self.config, self.world
+        if realism.windy(cfg):
+            positions = positions + realism.wind_displacement(
+                world["wind"], self.n_uavs, cfg, self._generator
+            )
+        if self.discs is not None and cfg.apf:
+            positions = positions + realism.disc_repulsion(world["positions"], self.discs, cfg)
+        return positions
+
+    def _detect(self, distances: torch.Tensor, in_range: torch.Tensor) -> torch.Tensor:
+        return realism.detect(distances, in_range, self.config, self._generator)
+
+    def _realism_score(self, positions, outcome: dynamics.StepOutcome) -> torch.Tensor:
+        """The agent reward with the obstacle penalty; updates count and obstacle_steps."""
+        cfg, world = self.config, self.world
+        if realism.sensor_counts(cfg):
+            world["count"] = realism.count_with_phantoms(outcome.in_range, cfg, self._generator)
+        if self.discs is None:
+            return outcome.agent_reward
+        inside = realism.inside_discs(positions, self.discs)
+        world["obstacle_steps"] = world["obstacle_steps"] + inside.sum(-1)
+        return outcome.agent_reward - realism.obstacle_penalty(inside, cfg)
+
+    def _communicated(self, obs: torch.Tensor) -> torch.Tensor:
+        """Posts this step's readings in the ring buffer and builds the delivered blocks."""
+        cfg, world = self.config, self.world
+        own = dynamics.readings(
+            world["positions"], world["yaw"], world["targets"], cfg, count=world.get("count")
+        )
+        world.update(realism.post_readings(world, own, cfg))
+        return realism.communicated_observation(own, world, cfg, self._order)
 
 
 def _generator_on(device: torch.device) -> torch.Generator:

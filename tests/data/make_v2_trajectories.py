@@ -20,6 +20,15 @@ from envs import UAVSearchEnv
 
 PRESETS = ("paper", "search", "unknown", "dynamic")
 NUM_ENVS, SEED, STEPS = 3, 7, 60
+# The v2 statistics, in the order v2 wrote them (later versions add keys, compared apart).
+V2_STATS = (
+    "targets_found",
+    "out_of_bounds_steps",
+    "collisions",
+    "episode_length",
+    "episode_reward",
+    "success_rate",
+)
 OUT = Path(__file__).with_name("v2_trajectories.pt")
 
 
@@ -42,7 +51,7 @@ def trajectory(preset: str, **overrides) -> dict[str, torch.Tensor]:
                 "agent_reward": nxt["agents", "reward"],
                 "reward": nxt["reward"],
                 "done": nxt["done"],
-                "stats": torch.cat([v.double() for v in nxt["stats"].values()], dim=-1),
+                "stats": torch.cat([nxt["stats", key].double() for key in V2_STATS], dim=-1),
                 "next_observation": td["agents", "observation"],
             }
         )
