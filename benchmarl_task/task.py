@@ -109,6 +109,11 @@ class UAVSearchTask(Task):
     PAPER = None
     SEARCH = None
     UNKNOWN = None
+    # SPEC §8.5: the realism scenarios.
+    NOISY = None
+    COMMS = None
+    WINDY = None
+    OBSTACLES = None
 
     @staticmethod
     def associated_class():

@@ -19,6 +19,7 @@ import pytest
 import torch
 from tensordict.nn import TensorDictModule
 from torchrl.envs import Compose, TransformedEnv
+from torchrl.envs.utils import check_env_specs
 
 from algos import run_folder
 from algos.components import EVAL_SEED_OFFSET
@@ -42,11 +43,41 @@ def test_repeated_constants_match_ours():
     assert evaluation.EVAL_SEED_OFFSET == EVAL_SEED_OFFSET
 
 
-@pytest.mark.parametrize("name", ["dynamic", "paper", "search", "unknown"])
+SCENARIOS = ["comms", "dynamic", "noisy", "obstacles", "paper", "search", "unknown", "windy"]
+
+
+def test_every_scenario_is_listed():
+    assert scenario_names() == SCENARIOS
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
 def test_scenario_yaml_equals_the_hydra_composition(name, make_config):
     assert name in scenario_names()
     composed = make_config(f"env={name}", "env.n_uavs=4").env
     assert asdict(env_config(name, n_uavs=4)) == asdict(composed)
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_the_env_the_task_builds_passes_check_env_specs(name):
+    """What `UAVSearchClass.get_env_fun` builds (rewards="agents"), for every scenario."""
+    env = UAVSearchEnv(num_envs=3, seed=0, config=env_config(name), rewards="agents")
+    check_env_specs(env)
+
+
+@needs_venv
+@pytest.mark.parametrize("name", ["noisy", "comms", "windy", "obstacles"])
+def test_the_benchmarl_task_of_each_realism_scenario_passes_check_env_specs(name):
+    code = (
+        "from torchrl.envs.utils import check_env_specs\n"
+        "from benchmarl_task.task import UAVSearchTask, make_task\n"
+        f"task = make_task({name!r})\n"
+        f"assert type(task) is type(UAVSearchTask.{name.upper()}.get_task(config=task.config))\n"
+        "check_env_specs(task.get_env_fun(4, False, 0, 'cpu')())\n"
+    )
+    result = subprocess.run(
+        [str(BENCHMARL_PY), "-c", code], cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
 
 
 @pytest.mark.parametrize("budget", ["smoke", "default", "long", "paper"])

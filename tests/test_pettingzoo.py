@@ -90,6 +90,19 @@ def _trajectories_match(pz, batched, rng, reset_seed=None):
         {"n_uavs": 3, "sensor_range": 30.0},  # finds everything early: termination path
         {"n_uavs": 3, "spawn": "random", "layout": "shifted"},
         {"n_uavs": 2, "layout": "uniform", "target_speed": 0.3},
+        # SPEC §8: every realism axis on at once (draws from the same generator).
+        {
+            "n_uavs": 3,
+            "spawn": "random",
+            "detect_prob": 0.7,
+            "detect_falloff": 0.5,
+            "false_alarm_prob": 0.2,
+            "comm_range": 15.0,
+            "comm_delay": 2,
+            "wind_speed": 0.3,
+            "wind_gust": 0.1,
+            "obstacles_file": "obstacles_search.csv",
+        },
     ],
     ids=[
         "default",
@@ -99,6 +112,7 @@ def _trajectories_match(pz, batched, rng, reset_seed=None):
         "terminates",
         "shifted",
         "uniform",
+        "realism",
     ],
 )
 def test_same_trajectory_as_batched_env(kwargs):
@@ -114,6 +128,16 @@ def test_same_trajectory_as_batched_env(kwargs):
         ended_by_termination.append(terminated)
     if "sensor_range" in kwargs:
         assert all(ended_by_termination)
+
+
+@pytest.mark.parametrize("scenario", ["noisy", "comms", "windy", "obstacles"])
+def test_parallel_api_on_the_realism_scenarios(scenario):
+    from benchmarl_task.scenarios import env_config
+
+    env = UAVSearchParallelEnv(config=env_config(scenario), seed=0)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        parallel_api_test(env, num_cycles=100)
 
 
 def test_reset_seed_reproduces_episode():
