@@ -16,6 +16,13 @@ the centroid of the episode's actual targets, read every step from the env's glo
 "state" (the layout `envs.dynamics.observe` writes; the found flags are not used), so it
 follows shifted layouts and drifting targets alike. It is the ceiling of every table,
 not a reference: it never sets the normalised score.
+
+Realism axes (SPEC §8): the obstacles file is known map data, so `prior_seek`, `oracle`
+and `lawnmower` bend their steering around its discs (`detour_goal`: the bearing to the
+goal plus a sideways pull past every disc just ahead). They ignore the other axes: the
+own reading is always fresh and exact (position and heading; only the count is noisy,
+and it is never used), teammates' blocks are never read, and the wind is corrected by
+steering from where the UAV ends up each step.
 """
 
 from __future__ import annotations
@@ -32,6 +39,7 @@ from torchrl.envs import InitTracker, TensorDictPrimer, Transform
 from algos.base import ACTION_KEY, AlgoConfig, Algorithm
 from algos.networks import OBS_KEY
 from envs.dynamics import YAW_STEP, state_target_positions, wrap_angle
+from envs.realism import load_obstacles
 
 KEEP, TURN_LEFT, TURN_RIGHT = 0, 1, 2  # +10 deg is counter-clockwise (envs.dynamics)
 KEEP_TOLERANCE = math.radians(5.0)
@@ -46,6 +54,10 @@ START_KEY = ("agents", "sweep_start")
 """lawnmower memory: which sweep corner it started from (2*lane_side + end) `[*, n]`."""
 IS_INIT_KEY = "is_init"
 STATE_KEY = "state"
+DETOUR_RANGE = 4.0
+"""detour_goal: a disc whose edge is nearer than this, ahead of the UAV, bends its course."""
+DETOUR_GAIN = 2.0
+"""detour_goal: weight of the sideways pull at the disc's edge (falls to 0 at DETOUR_RANGE)."""
 
 
 def own_pose(observation: torch.Tensor, width: float, height: float):
@@ -68,6 +80,35 @@ def steer(position: torch.Tensor, yaw: torch.Tensor, goal: torch.Tensor) -> torc
     return torch.where(error.abs() <= KEEP_TOLERANCE, KEEP, turn)
 
 
+def detour_goal(position: torch.Tensor, goal: torch.Tensor, discs: torch.Tensor | None):
+    """A steering point `[*, n, 2]` that leads to `goal` around the known discs `[K, 3]`.
+
+    The unit bearing to the goal gains, for every disc ahead of the UAV (its centre on the
+    goal's side and nearer than the goal) whose edge is within DETOUR_RANGE, a pull along
+    the disc's tangent on the goal's side, of weight DETOUR_GAIN * (1 - edge/DETOUR_RANGE).
+    The env's own potential field still pushes out of a disc; this only avoids aiming in.
+    Without discs the goal is returned unchanged.
+    """
+    if discs is None:
+        return goal
+    discs = discs.to(position)
+    to_goal = goal - position
+    goal_distance = torch.linalg.vector_norm(to_goal, dim=-1, keepdim=True)
+    bearing = to_goal / goal_distance.clamp_min(1e-6)  # [*, n, 2]
+    from_centre = position.unsqueeze(-2) - discs[:, :2]  # [*, n, K, 2]
+    centre_distance = torch.linalg.vector_norm(from_centre, dim=-1)
+    edge = (centre_distance - discs[:, 2]).clamp_min(0.0)
+    outward = from_centre / centre_distance.clamp_min(1e-6).unsqueeze(-1)
+    ahead = (outward * bearing.unsqueeze(-2)).sum(-1) < 0  # the centre lies towards the goal
+    ahead &= centre_distance < goal_distance + discs[:, 2]
+    tangent = torch.stack((-outward[..., 1], outward[..., 0]), dim=-1)
+    side = torch.where((tangent * bearing.unsqueeze(-2)).sum(-1, keepdim=True) < 0, -1.0, 1.0)
+    weight = DETOUR_GAIN * (1 - edge / DETOUR_RANGE)
+    weight = torch.where(ahead & (edge < DETOUR_RANGE), weight, torch.zeros_like(weight))
+    course = bearing + (weight.unsqueeze(-1) * side * tangent).sum(dim=-2)
+    return position + course
+
+
 class ReferenceActor(TensorDictModuleBase):
     """Base of the reference actors: observation in, ("agents", "action") out."""
 
@@ -76,9 +117,18 @@ class ReferenceActor(TensorDictModuleBase):
         self.width, self.height = float(width), float(height)
         self.in_keys = [OBS_KEY]
         self.out_keys = [ACTION_KEY]
+        self.register_buffer("discs", None)  # known no-fly discs [K, 3] (SPEC §8.4)
 
     def pose(self, tensordict: TensorDictBase):
         return own_pose(tensordict.get(OBS_KEY), self.width, self.height)
+
+    def avoiding(self, discs: torch.Tensor | None) -> ReferenceActor:
+        """Steer around `discs` `[K, 3]` (None: no obstacles); returns self."""
+        self.discs = discs
+        return self
+
+    def steer_to(self, position, yaw, goal) -> torch.Tensor:
+        return steer(position, yaw, detour_goal(position, goal, self.discs))
 
 
 class KeepYawActor(ReferenceActor):
@@ -89,10 +139,16 @@ class KeepYawActor(ReferenceActor):
         return tensordict
 
 
-def seek(position: torch.Tensor, yaw: torch.Tensor, goal: torch.Tensor) -> torch.Tensor:
-    """prior_seek's rule: steer to `goal` `[*, n, 2]`, orbit (+10 deg) within ORBIT_RADIUS."""
+def seek(
+    position: torch.Tensor,
+    yaw: torch.Tensor,
+    goal: torch.Tensor,
+    discs: torch.Tensor | None = None,
+) -> torch.Tensor:
+    """prior_seek's rule: steer to `goal` `[*, n, 2]`, orbit (+10 deg) within ORBIT_RADIUS;
+    around the known `discs` (SPEC §8.4) when given."""
     near = torch.linalg.vector_norm(goal - position, dim=-1) < ORBIT_RADIUS
-    return torch.where(near, TURN_LEFT, steer(position, yaw, goal))
+    return torch.where(near, TURN_LEFT, steer(position, yaw, detour_goal(position, goal, discs)))
 
 
 class PriorSeekActor(ReferenceActor):
@@ -104,7 +160,7 @@ class PriorSeekActor(ReferenceActor):
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         position, yaw = self.pose(tensordict)
-        tensordict.set(ACTION_KEY, seek(position, yaw, self.goals.to(position)))
+        tensordict.set(ACTION_KEY, seek(position, yaw, self.goals.to(position), self.discs))
         return tensordict
 
 
@@ -123,7 +179,7 @@ class OracleActor(ReferenceActor):
             tensordict.get(STATE_KEY), n_uavs, self.width, self.height
         )
         goal = targets.mean(dim=-2, keepdim=True) + self.ring.to(position)  # [*, n, 2]
-        tensordict.set(ACTION_KEY, seek(position, yaw, goal))
+        tensordict.set(ACTION_KEY, seek(position, yaw, goal, self.discs))
         return tensordict
 
 
@@ -223,7 +279,7 @@ class LawnmowerActor(ReferenceActor):
         reached = torch.linalg.vector_norm(goal - position, dim=-1) < self.accept_radius
         counter = torch.where(reached, (counter + 1) % self.period, counter)
         goal = self.waypoint(counter, start).to(position)
-        tensordict.set(ACTION_KEY, steer(position, yaw, goal))
+        tensordict.set(ACTION_KEY, self.steer_to(position, yaw, goal))
         tensordict.set(("next", *WAYPOINT_KEY), counter)
         tensordict.set(("next", *START_KEY), start)
         return tensordict
@@ -263,6 +319,7 @@ class ReferencePolicy(Algorithm):
         self.env_config = env.config
         listed, _ = env.config.load_targets()  # the prior: listed positions only
         self.listed_targets = listed
+        self.discs = load_obstacles(env.config)  # known map data (SPEC §8.4), or None
 
     def make_network(self):
         raise TypeError(f"the {self.name} reference policy has no network")
@@ -284,7 +341,8 @@ class PriorSeek(ReferencePolicy):
 
     def make_actor(self):
         goals = prior_seek_goals(self.listed_targets, self.n_agents)
-        return PriorSeekActor(goals, self.env_config.width, self.env_config.height)
+        actor = PriorSeekActor(goals, self.env_config.width, self.env_config.height)
+        return actor.avoiding(self.discs)
 
 
 class Oracle(ReferencePolicy):
@@ -297,7 +355,8 @@ class Oracle(ReferencePolicy):
     ceiling = True
 
     def make_actor(self):
-        return OracleActor(seek_ring(self.n_agents), self.env_config.width, self.env_config.height)
+        actor = OracleActor(seek_ring(self.n_agents), self.env_config.width, self.env_config.height)
+        return actor.avoiding(self.discs)
 
 
 class Lawnmower(ReferencePolicy):
@@ -307,7 +366,8 @@ class Lawnmower(ReferencePolicy):
 
     def make_actor(self):
         lanes, ends, accept = lawnmower_plan(self.env_config, self.n_agents)
-        return LawnmowerActor(lanes, ends, accept, self.env_config.width, self.env_config.height)
+        actor = LawnmowerActor(lanes, ends, accept, self.env_config.width, self.env_config.height)
+        return actor.avoiding(self.discs)
 
     def env_transforms(self) -> list[Transform]:
         """Episode-start flags and the per-UAV sweep memory, reset to 0 at every reset."""

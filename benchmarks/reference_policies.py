@@ -7,7 +7,9 @@ Each cell is one greedy evaluation (`algos.evaluation.evaluate`) of `--episodes`
 episodes stepped as one batch, with the same env seed for every policy (common random
 numbers: every policy meets the same spawns and target layouts). Scenarios (SPEC §6):
 `paper` (corner spawn, fixed layout), `search` (random spawn, fixed layout) and
-`unknown` (random spawn, shifted layout). About 30 s for the default grid on one core.
+`unknown` (random spawn, shifted layout), and SPEC §8.5's `noisy`, `comms`, `windy` and
+`obstacles` (conf/env presets; the references steer around the obstacles' discs and
+ignore the other axes, see `algos.references`).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from algos.evaluation import evaluate
 from algos.registry import NON_LEARNERS
 from algos.run_folder import write_csv
 from benchmarks import text_table
+from benchmarl_task.scenarios import scenario_fields
 from envs import EnvConfig, UAVSearchEnv
 from envs.uav_search import EPISODE_METRICS
 
@@ -33,11 +36,13 @@ SCENARIOS = {
     "paper": {"spawn": "corner"},
     "search": {"spawn": "random"},
     "unknown": {"spawn": "random", "layout": "shifted"},
+    # SPEC §8.5: the realism presets, as conf/env defines them.
+    **{name: scenario_fields(name) for name in ("noisy", "comms", "windy", "obstacles")},
 }
 CSV_COLUMNS = ("scenario", "n_uavs", "algo", "episodes", "seed", *EPISODE_METRICS)
 """A cell, then every statistic the evaluation returns (the env's list, so none is missing)."""
 TABLE = (
-    ("scenario", "scenario", "{:<8}"),
+    ("scenario", "scenario", "{:<9}"),
     ("n_uavs", "n", "{:>2}"),
     *((name, name, "{:>10.2f}") for name in POLICIES),
 )
