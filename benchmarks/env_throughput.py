@@ -11,6 +11,10 @@ For every (n_uavs, num_envs) cell, measured side by side in one process:
 - pettingzoo (once per n_uavs, one episode at a time): `UAVSearchParallelEnv.step` in a
   Python loop, the speed of a classic single-env API.
 
+Then one row per realism axis (SPEC §8, `REALISM_AXES`): the torchrl env on `search` with
+that axis switched on as in its §8.5 preset, beside the plain `search` env in the same
+run (n_uavs 3, num_envs 1024; 64 with --quick), written to `<out stem>_realism.csv`.
+
 Each measurement warms up, then times REPEATS chunks (together at least `--min-time`
 seconds, each at least `--min-steps` steps) and reports the fastest chunk, because
 this 2-core machine is often shared with other jobs; a warning is printed when the
@@ -58,6 +62,32 @@ CSV_COLUMNS = (
     "speedup_vs_pettingzoo",
     "torchrl_steps_timed",
     "raw_steps_timed",
+)
+
+
+REALISM_AXES = {
+    "plain": {},
+    "sensor": {"detect_prob": 0.8, "detect_falloff": 0.5, "false_alarm_prob": 0.05},
+    "comms": {"comm_range": 15.0, "comm_delay": 2},
+    "wind": {"wind_speed": 0.3, "wind_gust": 0.1},
+    "obstacles": {"obstacles_file": "obstacles_search.csv"},
+}
+"""SPEC §8 axes as switched on by the noisy, comms, windy and obstacles presets; "all"
+combines them. Each is measured on top of `search` (random spawn)."""
+REALISM_AXES["all"] = {k: v for axis in REALISM_AXES.values() for k, v in axis.items()}
+REALISM_COLUMNS = (
+    "axis",
+    "n_uavs",
+    "num_envs",
+    "env_steps_per_s",
+    "relative_to_plain",
+    "steps_timed",
+)
+REALISM_TABLE = (
+    ("axis", "axis", "{:<9}"),
+    ("num_envs", "num_envs", "{:>8d}"),
+    ("env_steps_per_s", "torchrl env-steps/s", "{:>19,.0f}"),
+    ("relative_to_plain", "x plain", "{:>7.2f}"),
 )
 
 
@@ -233,6 +263,29 @@ def run_grid(
     return rows
 
 
+def run_realism(
+    num_envs: int, n_uavs: int, seed: int, min_time: float, min_steps: int
+) -> list[dict[str, float]]:
+    """The torchrl env's steps/s with each realism axis on, beside the plain env."""
+    rows = []
+    for axis, fields in REALISM_AXES.items():
+        config = EnvConfig.from_kwargs(n_uavs=n_uavs, spawn="random", **fields)
+        timing = measure_torchrl(config, num_envs, seed, min_time, min_steps)
+        rate = timing.rate * num_envs
+        plain = rows[0]["env_steps_per_s"] if rows else rate
+        row = {
+            "axis": axis,
+            "n_uavs": n_uavs,
+            "num_envs": num_envs,
+            "env_steps_per_s": rate,
+            "relative_to_plain": rate / plain,
+            "steps_timed": timing.steps,
+        }
+        rows.append(row)
+        print(text_table.row(REALISM_TABLE, row), flush=True)
+    return rows
+
+
 TABLE = (  # (column, title, format)
     ("n_uavs", "n_uavs", "{:>6d}"),
     ("num_envs", "num_envs", "{:>8d}"),
@@ -322,6 +375,13 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
     rows = run_grid(num_envs_grid, n_uavs_grid, args.seed, min_time, min_steps)
     write_csv(args.out, CSV_COLUMNS, rows)
     print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
+    realism_out = args.out.with_name(f"{args.out.stem}_realism.csv")
+    realism_envs = QUICK_NUM_ENVS[-1] if args.quick else 1024
+    print(f"\nrealism axes (SPEC §8) on search, n_uavs=3, num_envs={realism_envs}")
+    print(text_table.header(REALISM_TABLE))
+    realism_rows = run_realism(realism_envs, 3, args.seed, min_time, min_steps)
+    write_csv(realism_out, REALISM_COLUMNS, realism_rows)
+    print(f"CSV written to {realism_out}")
     if args.profile:
         profile_torchrl_step()
     return rows

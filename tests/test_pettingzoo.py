@@ -217,3 +217,7 @@ def test_env_throughput_quick_csv(tmp_path):
     assert required <= set(rows[0])
     assert len(rows) == len(env_throughput.QUICK_NUM_ENVS) * len(env_throughput.QUICK_N_UAVS)
     assert all(float(row["torchrl_env_steps_per_s"]) > 0 for row in rows)
+    realism = list(csv.DictReader(out.with_name("bench_realism.csv").open()))
+    assert [row["axis"] for row in realism] == list(env_throughput.REALISM_AXES)
+    assert float(realism[0]["relative_to_plain"]) == 1.0
+    assert all(float(row["env_steps_per_s"]) > 0 for row in realism)
