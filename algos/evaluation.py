@@ -62,6 +62,14 @@ def episode_states(rollout: TensorDictBase, row: int) -> torch.Tensor:
     )
 
 
+def episode_observations(rollout: TensorDictBase, row: int) -> torch.Tensor:
+    """Row `row`'s first episode as observations `[steps + 1, n, obs_dim]`, aligned with
+    `episode_states` (the renderer fades UAVs out of touch from them, SPEC §8.2)."""
+    end = int(first_episode_end(rollout)[row])
+    obs = ("agents", "observation")
+    return torch.cat((rollout.get(obs)[row, :1], rollout.get(("next", *obs))[row, : end + 1]))
+
+
 def evaluation_video(
     actor: TensorDictModuleBase, env: EnvBase, seed: int, t_limit: int, label: str, row: int = 0
 ):
@@ -69,6 +77,8 @@ def evaluation_video(
     draws it; for a logger's video of the final policy."""
     from envs.animation import SearchAnimation, trace_from_states  # matplotlib: only here
 
-    states = episode_states(greedy_rollout(actor, env, seed, t_limit), row)
+    rollout = greedy_rollout(actor, env, seed, t_limit)
+    states, observations = episode_states(rollout, row), episode_observations(rollout, row)
     config = getattr(env, "base_env", env).config
-    return SearchAnimation([(trace_from_states(states, config), label)], config).frames()
+    trace = trace_from_states(states, config, observations)
+    return SearchAnimation([(trace, label)], config).frames()

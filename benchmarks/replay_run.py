@@ -21,7 +21,12 @@ from omegaconf.errors import OmegaConfBaseException
 import conf
 from algos.base import Algorithm
 from algos.components import EVAL_SEED_OFFSET, make_env, make_policy, with_transforms
-from algos.evaluation import episode_states, episode_stats, greedy_rollout
+from algos.evaluation import (
+    episode_observations,
+    episode_states,
+    episode_stats,
+    greedy_rollout,
+)
 from algos.random_policy import Random
 from algos.registry import ALGORITHMS, LEARNERS, get_algorithm
 from algos.run_folder import RunFolder
@@ -283,7 +288,10 @@ def play(policy: ReplayPolicy, episodes: int, seed: int | None = None) -> Replay
     torch.manual_seed(env_seed)  # the random policy's actions: reproducible replays
     rollout = greedy_rollout(policy.actor, env, env_seed, cfg.env.t_limit)
     stats = episode_stats(rollout).cpu()
-    traces = [trace_from_states(episode_states(rollout, k), cfg.env) for k in range(episodes)]
+    traces = [
+        trace_from_states(episode_states(rollout, k), cfg.env, episode_observations(rollout, k))
+        for k in range(episodes)
+    ]
     return ReplayResult(
         label=policy.label,
         source=policy.source,

@@ -20,14 +20,25 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+import torch
 from matplotlib.animation import PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 
+from envs import realism
 from envs.config import EnvConfig
-from envs.render import FOUND_STYLE, MAX_LEGEND_UAVS, UNFOUND_STYLE, uav_colours
+from envs.render import (
+    FOUND_STYLE,
+    MAX_LEGEND_UAVS,
+    UNFOUND_STYLE,
+    draw_obstacles,
+    draw_wind,
+    faded,
+    realism_legend_handles,
+    uav_colours,
+)
 
 DEFAULT_FPS = 8
 """Frames per second of a GIF: a 50-step episode plays in about 6 seconds."""
@@ -49,6 +60,8 @@ class EpisodeTrace:
     """Target positions `[F, m, 2]` (they move only with `target_speed > 0`)."""
     found: np.ndarray
     """Found flags `[F, m]` (never revert)."""
+    out_of_touch: np.ndarray | None = None
+    """SPEC §8.2: `[F, n]` UAVs that received no teammate's reading (drawn faded)."""
 
     @property
     def n_frames(self) -> int:
@@ -60,12 +73,17 @@ class EpisodeTrace:
         return int(self.found[-1].sum())
 
 
-def trace_from_states(states, config: EnvConfig) -> EpisodeTrace:
+def trace_from_states(states, config: EnvConfig, observations=None) -> EpisodeTrace:
     """An `EpisodeTrace` from the env's `"state"` rows `[F, 4n + 3m]` (tensor or array).
 
     Layout (`envs.dynamics.observe`): per UAV `[x/width, y/height, cos yaw, sin yaw]`,
-    then per target `[x/width, y/height, found]`.
+    then per target `[x/width, y/height, found]`. `observations` `[F, n, obs_dim]`, when
+    given, say which UAVs were out of touch at each frame (SPEC §8.2).
     """
+    out_of_touch = None
+    if observations is not None and realism.teammate_blocks(config):
+        obs = observations.cpu() if hasattr(observations, "cpu") else torch.as_tensor(observations)
+        out_of_touch = realism.out_of_touch(obs, config).numpy()
     states = np.asarray(states.cpu() if hasattr(states, "cpu") else states, dtype=np.float64)
     n = config.n_uavs
     scale = np.array([config.width, config.height])
@@ -76,6 +94,7 @@ def trace_from_states(states, config: EnvConfig) -> EpisodeTrace:
         yaw=np.arctan2(uavs[..., 3], uavs[..., 2]),
         targets=targets[..., :2] * scale,
         found=targets[..., 2] > 0.5,
+        out_of_touch=out_of_touch,
     )
 
 
@@ -89,6 +108,9 @@ class _Panel:
         axes.add_patch(
             Rectangle((0, 0), config.width, config.height, fill=False, edgecolor="black", lw=1.5)
         )
+        draw_obstacles(axes, config)  # SPEC §8.4 discs
+        draw_wind(axes, config)  # SPEC §8.3: the configured heading, or its speed only
+        self.colours = colours
         start = trace.positions[0]
         axes.scatter(*start.T, facecolors="none", edgecolors=colours, marker="s", s=25, zorder=3)
         self.trails = [
@@ -136,6 +158,8 @@ class _Panel:
             trail.set_data(trace.positions[: t + 1, i, 0], trace.positions[: t + 1, i, 1])
             self.circles[i].set_center(tuple(positions[i]))
         self.uavs.set_offsets(positions)
+        if trace.out_of_touch is not None:
+            self.uavs.set_facecolors(faded(self.colours, trace.out_of_touch[t]))
         self.arrows.set_offsets(positions)
         self.arrows.set_UVC(np.cos(yaw), np.sin(yaw))
         found = trace.found[t]
@@ -180,6 +204,7 @@ def _legend_handles(n_uavs: int, config: EnvConfig) -> list[Line2D]:
             [], [], color="grey", linestyle="--", label=f"sensor range ({config.sensor_range:g})"
         ),
         Line2D([], [], color="black", linewidth=1.5, label="map boundary"),
+        *realism_legend_handles(config),
     ]
     return handles
 

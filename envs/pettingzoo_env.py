@@ -232,6 +232,10 @@ class UAVSearchParallelEnv(ParallelEnv):
             config=self.config,
             step=int(world["t"][0]),
             path=path,
+            wind=world["wind"][0].numpy() if "wind" in world else None,
+            out_of_touch=realism.out_of_touch(
+                self._last.get(("agents", "observation"))[0], self.config
+            ).numpy(),
         )
 
     def close(self) -> None:

@@ -167,6 +167,16 @@ def delivered_blocks(
     return blocks.reshape(batch, n, BLOCK_SIZE * (n - 1))
 
 
+def out_of_touch(observation: torch.Tensor, config: EnvConfig) -> torch.Tensor:
+    """`[*, n]` bool: the UAV received no teammate's reading (all received flags 0);
+    all False without teammate blocks (everyone always hears everyone)."""
+    if not teammate_blocks(config):
+        return torch.zeros(observation.shape[:-1], dtype=torch.bool, device=observation.device)
+    mates = config.n_uavs - 1
+    blocks = observation[..., READING_SIZE : READING_SIZE + BLOCK_SIZE * mates]
+    return ~(blocks.unflatten(-1, (mates, BLOCK_SIZE))[..., -1] > 0.5).any(dim=-1)
+
+
 def observation_dim(config: EnvConfig) -> int:
     """obs_dim with teammate blocks: 5 + 6(n - 1), plus n with agent_id."""
     base = READING_SIZE + BLOCK_SIZE * (config.n_uavs - 1)

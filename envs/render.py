@@ -15,6 +15,7 @@ from matplotlib.image import imsave
 from matplotlib.lines import Line2D
 from matplotlib.patches import Circle, Rectangle
 
+from envs import realism
 from envs.config import EnvConfig
 
 # tab10 without its green and red, which are reserved for found / unfound targets.
@@ -32,6 +33,77 @@ UAV_PALETTE = (
 MAX_LEGEND_UAVS = len(UAV_PALETTE)
 FOUND_STYLE = {"marker": "*", "color": "#2ca02c", "markersize": 14, "markeredgecolor": "black"}
 UNFOUND_STYLE = {"marker": "X", "color": "#d62728", "markersize": 10, "markeredgecolor": "black"}
+DISC_STYLE = {"facecolor": (0.4, 0.4, 0.4, 0.35), "edgecolor": "dimgrey", "hatch": "//"}
+OUT_OF_TOUCH_ALPHA = 0.25
+"""SPEC §8.2: a UAV that received no teammate's reading this step is drawn this faint."""
+WIND_ARROW_PER_SPEED = 10.0
+"""Length of the wind arrow (map units) per unit of wind speed."""
+
+
+def draw_obstacles(axes, config: EnvConfig) -> int:
+    """The no-fly discs of `config.obstacles_file` (SPEC §8.4), hatched grey; returns K."""
+    discs = realism.load_obstacles(config)
+    if discs is None:
+        return 0
+    for x, y, radius in discs.tolist():
+        axes.add_patch(Circle((x, y), radius, linewidth=1.0, zorder=1, **DISC_STYLE))
+    return discs.shape[0]
+
+
+def draw_wind(axes, config: EnvConfig, wind: np.ndarray | None = None) -> None:
+    """A wind arrow in the map's upper right (SPEC §8.3): `wind` `[2]` (the episode's
+    velocity) or, without it, the configured heading; a drawn heading is only named."""
+    if not realism.windy(config):
+        return
+    label = f"wind {config.wind_speed:g}"
+    if config.wind_gust > 0:
+        label += f" + gusts {config.wind_gust:g}"
+    if wind is None and config.wind_direction is not None:
+        heading = np.radians(config.wind_direction)
+        wind = config.wind_speed * np.array([np.cos(heading), np.sin(heading)])
+    anchor = np.array([config.width * 0.85, config.height * 0.9])
+    if wind is None or not np.any(wind):
+        label += " (heading drawn per episode)" if config.wind_speed > 0 else ""
+    else:
+        tip = anchor + WIND_ARROW_PER_SPEED * np.asarray(wind, float)
+        axes.annotate(
+            "",
+            xy=tuple(tip),
+            xytext=tuple(anchor),
+            arrowprops={"arrowstyle": "-|>", "color": "steelblue", "lw": 2.0},
+            zorder=7,
+        )
+    axes.text(*anchor, label, color="steelblue", fontsize="small", ha="right", va="bottom")
+
+
+def realism_legend_handles(config: EnvConfig) -> list:
+    """Legend entries for what SPEC §8 adds to a map: discs and faded (out of touch) UAVs."""
+    from matplotlib.patches import Patch
+
+    handles = []
+    if config.obstacles_file:
+        handles.append(Patch(label="no-fly disc", linewidth=1.0, **DISC_STYLE))
+    if realism.teammate_blocks(config):
+        handles.append(
+            Line2D(
+                [],
+                [],
+                color="grey",
+                marker="o",
+                alpha=OUT_OF_TOUCH_ALPHA,
+                linestyle="none",
+                label="out of touch (faded)",
+            )
+        )
+    return handles
+
+
+def faded(colours: np.ndarray, out_of_touch: np.ndarray | None) -> np.ndarray:
+    """The UAV colours with those out of touch (SPEC §8.2) made faint."""
+    colours = np.array(colours, dtype=float)
+    if out_of_touch is not None:
+        colours[np.asarray(out_of_touch, bool), 3] = OUT_OF_TOUCH_ALPHA
+    return colours
 
 
 def uav_colours(n_uavs: int) -> np.ndarray:
@@ -55,6 +127,8 @@ def render_search_map(
     path: str | Path | None = None,
     size_inches: tuple[float, float] = (8.0, 6.4),
     dpi: int = 100,
+    wind: np.ndarray | None = None,
+    out_of_touch: np.ndarray | None = None,
 ) -> np.ndarray:
     """Draw the current map and return it as an HxWx3 uint8 RGB array.
 
@@ -65,6 +139,9 @@ def render_search_map(
         config: the env config (map size, sensor range, t_limit).
         step: steps taken in this episode, shown in the title.
         path: if given, the image is also written there as a PNG (folders are created).
+        wind: the episode's wind velocity `[2]` (SPEC §8.3), drawn as an arrow.
+        out_of_touch: `[n]` UAVs that received no teammate's reading (SPEC §8.2): faded.
+    The obstacles file's discs (SPEC §8.4) are drawn from `config`.
     """
     positions, yaw = np.asarray(positions, float), np.asarray(yaw, float)
     targets, found = np.asarray(targets, float), np.asarray(found, bool)
@@ -78,10 +155,14 @@ def render_search_map(
         Rectangle((0, 0), config.width, config.height, fill=False, edgecolor="black", linewidth=1.5)
     )
 
-    colours = uav_colours(n_uavs)
+    draw_obstacles(axes, config)
+    draw_wind(axes, config, wind)
+    colours = faded(uav_colours(n_uavs), out_of_touch)
     for index in range(n_uavs):
         colour = colours[index]
-        axes.plot(trails[:, index, 0], trails[:, index, 1], color=colour, linewidth=1.2, alpha=0.8)
+        axes.plot(
+            trails[:, index, 0], trails[:, index, 1], color=colour, linewidth=1.2, alpha=colour[3]
+        )
         axes.add_patch(
             Circle(
                 tuple(positions[index]),
@@ -182,5 +263,6 @@ def _legend_handles(colours: np.ndarray, n_found: int, n_unfound: int, config: E
             [], [], color="grey", linestyle="--", label=f"sensor range ({config.sensor_range:g})"
         ),
         Line2D([], [], color="black", linewidth=1.5, label="map boundary"),
+        *realism_legend_handles(config),
     ]
     return handles

@@ -315,3 +315,43 @@ def test_every_realism_field_is_range_checked_and_named(field, value):
 def test_the_edges_of_the_ranges_are_accepted():
     EnvConfig.from_kwargs(detect_prob=1.0, detect_falloff=1.0, false_alarm_prob=0.0)
     EnvConfig.from_kwargs(comm_range=0.0, comm_delay=0, wind_direction=-720.0)
+
+
+# -- drawing (SPEC §8 in the renderer and the GIFs) ----------------------------------------
+def test_the_map_draws_discs_wind_and_faded_teammates(tmp_path):
+    import numpy as np
+
+    from envs import UAVSearchParallelEnv
+    from envs.render import OUT_OF_TOUCH_ALPHA, faded
+
+    kwargs = {"spawn": "random", "comm_range": 5.0, "wind_speed": 0.3, "wind_direction": 0.0}
+    plain = UAVSearchParallelEnv(seed=1, spawn="random", render_mode="rgb_array")
+    env = UAVSearchParallelEnv(seed=1, obstacles_file="obstacles_search.csv", **kwargs)
+    for view in (plain, env):
+        view.reset()
+    image, plain_image = env.render_frame(tmp_path / "frame.png"), plain.render_frame()
+    assert image.shape == plain_image.shape and not np.array_equal(image, plain_image)
+    colours = faded(np.ones((3, 4)), np.array([True, False, True]))
+    assert colours[:, 3].tolist() == [OUT_OF_TOUCH_ALPHA, 1.0, OUT_OF_TOUCH_ALPHA]
+
+
+def test_a_gif_trace_knows_who_was_out_of_touch():
+    from envs.animation import SearchAnimation, trace_from_states
+    from envs.realism import out_of_touch
+
+    env = UAVSearchEnv(num_envs=1, seed=0, spawn="random", comm_range=5.0, n_uavs=2, apf=False)
+    place(env, [[10.0, 10.0], [12.0, 10.0]], [math.pi, 0.0])  # 2 apart, flying apart
+    states, observations = (
+        [env.set_world()["state"][0]],
+        [env.set_world()["agents", "observation"][0]],
+    )
+    for _ in range(3):
+        out = step(env, [KEEP, KEEP])
+        states.append(out["state"][0])
+        observations.append(out["agents", "observation"][0])
+    trace = trace_from_states(torch.stack(states), env.config, torch.stack(observations))
+    # 2 apart at t = 0, then 4, 6 and 8: in touch twice, then out of range of each other.
+    assert trace.out_of_touch.tolist() == [[False, False]] * 2 + [[True, True]] * 2
+    assert out_of_touch(torch.stack(observations), env.config).shape == (4, 2)
+    frame = SearchAnimation([(trace, "comms")], env.config).frame(3)
+    assert frame.ndim == 3 and frame.dtype.name == "uint8"
