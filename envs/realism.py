@@ -9,8 +9,8 @@ Draw order, all from the env's generator and only for the axes that are on:
 - reset (after spawn and targets): the wind heading `[B]` (wind_speed > 0 and
   wind_direction None), then the first reading's detections `[B, n, m]` (noisy sensor)
   and phantoms `[B, n]` (false_alarm_prob > 0);
-- step (after the target walk, if any): the gusts `[B, n, 2]` (wind_gust > 0) are drawn
-  before the target walk, then detections `[B, n, m]`, then phantoms `[B, n]`.
+- step: the gusts `[B, n, 2]` (wind_gust > 0), then the target walk (if any, v2's own
+  draw), then detections `[B, n, m]`, then phantoms `[B, n]`.
 
 World keys added (only when the axis is on): "count" `[B, n]` (the sensor's count c),
 "sent" `[B, k+1, n, 5]` and "linked" `[B, k+1, n, n]` (the comms ring buffer: each
@@ -267,8 +267,8 @@ def parse_obstacles(text: str, *, source: str, width: float, height: float) -> t
 
 
 def load_obstacles(config: EnvConfig) -> torch.Tensor | None:
-    """The discs `[K, 3]` of `config.obstacles_file` (None without one), checked against
-    the fixed spawns: a corner or edge spawn point inside a disc is a ConfigError."""
+    """The discs `[K, 3]` of `config.obstacles_file` (None without one), checked row by row
+    (`parse_obstacles`); an unreadable file is a ConfigError naming obstacles_file."""
     path = config.obstacles_path()
     if path is None:
         return None
@@ -276,8 +276,7 @@ def load_obstacles(config: EnvConfig) -> torch.Tensor | None:
         text = Path(path).read_text()
     except OSError as error:
         raise ConfigError(f"obstacles_file {str(path)!r} cannot be read ({error})") from None
-    discs = parse_obstacles(text, source=str(path), width=config.width, height=config.height)
-    return discs
+    return parse_obstacles(text, source=str(path), width=config.width, height=config.height)
 
 
 def inside_discs(positions: torch.Tensor, discs: torch.Tensor) -> torch.Tensor:

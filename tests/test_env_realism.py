@@ -355,3 +355,23 @@ def test_a_gif_trace_knows_who_was_out_of_touch():
     assert out_of_touch(torch.stack(observations), env.config).shape == (4, 2)
     frame = SearchAnimation([(trace, "comms")], env.config).frame(3)
     assert frame.ndim == 3 and frame.dtype.name == "uint8"
+
+
+def test_the_obstacles_file_is_part_of_a_runs_identity(tmp_path):
+    from conf.run_identity import file_digest, input_digests
+    from tests.conftest import compose_config
+
+    shipped = compose_config("env=obstacles")
+    digests = input_digests(shipped.input_files())
+    assert digests == {"env.obstacles_file": file_digest(shipped.env.obstacles_path())}
+    assert input_digests(compose_config("env=search").input_files()) == {}
+    # The same path with other contents is another experiment.
+    path = write_obstacles(tmp_path / "discs.csv", [(30.0, 30.0, 3.0)])
+    first = input_digests(
+        compose_config("env=obstacles", f"env.obstacles_file={path}").input_files()
+    )
+    write_obstacles(tmp_path / "discs.csv", [(30.0, 30.0, 4.0)])
+    again = input_digests(
+        compose_config("env=obstacles", f"env.obstacles_file={path}").input_files()
+    )
+    assert first != again
