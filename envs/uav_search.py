@@ -263,7 +263,8 @@ class UAVSearchEnv(EnvBase):
         targets = world["targets"]
         if cfg.target_speed > 0:
             targets = dynamics.random_walk(targets, cfg, self._generator)
-        outcome = dynamics.score_step(positions, targets, world["found"], cfg, self._detect)
+        detect = self._detect if realism.noisy_detection(cfg) else None
+        outcome = dynamics.score_step(positions, targets, world["found"], cfg, detect)
         agent_reward = self._realism_score(positions, outcome)
         team_reward = agent_reward.sum(dim=-1)
         world.update(
