@@ -30,6 +30,7 @@ ACCEPTED = {
     ("budget", "eps_anneal_frames", 0): "epsilon starts at eps_min",
     ("budget", "learning_starts", 0): "update from the first batch",
     ("budget", "checkpoint_every", 0): "0 = checkpoint at every evaluation",
+    ("budget", "absolute_episodes", 0): "0 = no absolute metric at the end of a run",
     # algo: the edges of [0, 1] are meaningful.
     ("algo", "gamma", 0): "a myopic learner",
     ("algo", "eps_min", 0): "greedy after annealing",
