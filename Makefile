@@ -55,13 +55,15 @@ bench-train: $(STAMP)
 	$(PY) -m benchmarks.train_throughput
 
 # Every registry entry x scenarios x UAV counts as one Hydra multirun, each job training
-# all SEEDS side by side (one vmapped update), then one report over all scenarios.
+# all SEEDS side by side (one vmapped update), then one report over all scenarios and
+# exactly those seeds (a folder may hold more, e.g. the ablation grid's seeds 3-4).
 # Finished cells are skipped, so a grid can be completed in parts.
 reproduce: $(STAMP)
 	$(PY) -m benchmarks.train -m algo=$(ALGOS) env=$(SCENARIOS) env.n_uavs=$(UAVS) \
 	    seed=$(firstword $(subst $(comma),$(space),$(SEEDS))) 'seeds=[$(SEEDS)]' budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
 	    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS) $(ARGS)
-	$(PY) -m benchmarks.report $(OUT)/$(BUDGET) $(if $(REPORT),--scenarios $(subst $(comma),$(space),$(SCENARIOS)) --out $(REPORT)) $(REPORT_ARGS)
+	$(PY) -m benchmarks.report $(OUT)/$(BUDGET) --seeds $(subst $(comma),$(space),$(SEEDS)) \
+	    $(if $(REPORT),--scenarios $(subst $(comma),$(space),$(SCENARIOS)) --out $(REPORT)) $(REPORT_ARGS)
 
 # The committed grids: `make results-search` (or -paper, -unknown) is `make reproduce` of
 # one scenario with its seeds into results/grids/ (finished cells are skipped, so a grid
@@ -113,7 +115,7 @@ ablate: $(STAMP)
 	$(if $(and $(SCENARIO),$(wildcard conf/env/$(SCENARIO).yaml)),,$(error usage: make ablate SCENARIO=<$(subst $(space),|,$(ENV_PRESETS))>))
 	$(ABLATION_TRAIN) algo=podqn,$(ABLATION_ANCHORS)
 	$(foreach override,$(ABLATION_OVERRIDES),$(ABLATION_TRAIN) algo=podqn $(override) && ) true
-	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) \
+	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
 	    --out results/ablations/$(SCENARIO) --algos $(ABLATION_ROWS)
 
 # A resumable Optuna study of one learner on env=search (SPEC §7), then its trials CSV and
