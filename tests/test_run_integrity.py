@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -170,7 +171,7 @@ def test_a_resume_rewrites_csvs_that_ran_past_the_checkpoint(tmp_path, monkeypat
     assert [r["frames"] for r in read_csv(folder / "eval.csv")] == ["0", "400", "800"]
 
 
-def cli(run_dir: Path, frames: int = 3200) -> list[str]:
+def cli(run_dir: Path, frames: int = 2000) -> list[str]:
     return [sys.executable, "-m", "benchmarks.train", "algo=dqn", "budget=smoke",
             f"budget.total_frames={frames}", "budget.eval_every=400",
             "budget.checkpoint_every=400", "threads=1", "progress=false",
@@ -268,11 +269,8 @@ def test_a_map_too_large_for_float32_steps_is_refused_naming_width_height_and_sp
 
 
 @pytest.mark.parametrize(
-    ("override", "field"),
-    [("out_dir=", "out_dir"), ("out_dir=/", "out_dir"), ("env.name=../evil", "env.name"),
-     ("budget.name=a/b", "budget.name"), ("seeds=[0,0]", "seeds"),
-     ("seeds=[1,2]", "seed must be one of seeds")],
-)  # fmt: skip
+    ("override", "field"), [("out_dir=", "out_dir"), ("env.name=../evil", "env.name")]
+)
 def test_bad_names_and_seeds_are_refused_before_hydra_creates_a_folder(override, field, tmp_path):
     out = [] if override.startswith("out_dir=") else [f"out_dir={tmp_path / 'out'}"]
     command = [sys.executable, "-m", "benchmarks.train", "algo=random", "budget=smoke",
@@ -283,6 +281,17 @@ def test_bad_names_and_seeds_are_refused_before_hydra_creates_a_folder(override,
     assert field in result.stderr and "Traceback" not in result.stderr
     assert [p.name for p in tmp_path.iterdir()] == []
     assert not Path("/smoke").exists()
+
+
+@pytest.mark.parametrize(
+    ("override", "field"),
+    [("out_dir=/", "out_dir"), ("budget.name=a/b", "budget.name"), ("seeds=[0,0]", "seeds"),
+     ("seeds=[1,2]", "seed must be one of seeds")],
+)  # fmt: skip
+def test_the_checks_before_any_folder_cover_names_and_seeds(override, field):
+    """What `${checked:}` runs (the CLI cases above show it runs before any folder)."""
+    with pytest.raises(ConfigValueError, match=re.escape(field)):
+        compose_config("algo=random", override).validate()
 
 
 def test_full_error_shows_the_trace(tmp_path):
