@@ -153,6 +153,7 @@ class RunFolder:
         self.summary = self.path / "summary.json"
         self.checkpoint = self.path / "checkpoint.pt"
         self.best_policy = self.path / "best_policy.pt"
+        self._lock_handle: io.TextIOWrapper | None = None  # held by `lock`, closed by `unlock`
 
     def lock(self) -> None:
         """Become the one process training this folder, or raise `RunFolderBusy`.
@@ -188,10 +189,9 @@ class RunFolder:
             stale.unlink(missing_ok=True)
 
     def unlock(self) -> None:
-        handle = getattr(self, "_lock_handle", None)
-        if handle is not None:
-            fcntl.flock(handle, fcntl.LOCK_UN)
-            handle.close()
+        if self._lock_handle is not None:
+            fcntl.flock(self._lock_handle, fcntl.LOCK_UN)
+            self._lock_handle.close()
             self._lock_handle = None
 
     def claim(self, config: dict[str, Any], overwrite: bool = False) -> Path | None:
