@@ -22,7 +22,7 @@ space  := $(subst ,, )
 TRIALS ?= 16
 
 .PHONY: install test lint format demo bench-env bench-train smoke reproduce report tune lock clean benchmarl \
-	results-search-hparams-paper ablate
+	results-search-hparams-paper ablate tune-all
 
 install: $(STAMP)
 
@@ -118,11 +118,19 @@ ablate: $(STAMP)
 	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
 	    --out results/ablations/$(SCENARIO) --algos $(ABLATION_ROWS)
 
-# A resumable Optuna study of one learner on env=search (SPEC §7), then its trials CSV and
-# best values under results/tuning/. Every learner gets the same TRIALS and search space.
+# A resumable Optuna study of one learner on one scenario (SPEC §7, §9; search by
+# default), then its trials CSV and best values under results/tuning/<scenario>/. Every
+# learner gets the same TRIALS and search space (SPACE: conf/tune_space/, wide by
+# default; search's committed studies are narrow). ARGS passes more, e.g. --adopt, or a
+# variant's fixed overrides (algo.front_end=linear), which make a study of its own.
+# `make tune-all SCENARIO=unknown TRIALS=24` runs the study of every learner in turn.
 tune: $(STAMP)
-	@test -n "$(ALGO)" || { echo "usage: make tune ALGO=<learner> [TRIALS=16] [JOBS=2]"; exit 2; }
-	$(PY) -m benchmarks.tune $(ALGO) --trials $(TRIALS) --jobs $(JOBS)
+	@test -n "$(ALGO)" || { echo "usage: make tune ALGO=<learner> [SCENARIO=search] [TRIALS=16] [JOBS=2] [SPACE=wide] [ARGS=...]"; exit 2; }
+	$(PY) -m benchmarks.tune $(ALGO) --scenario $(or $(SCENARIO),search) --trials $(TRIALS) \
+	    --jobs $(JOBS) $(if $(SPACE),--space $(SPACE)) $(ARGS)
+
+tune-all: $(STAMP)
+	$(foreach learner,$(subst $(comma),$(space),$(shell $(PY) -m algos learners)),$(MAKE) tune ALGO=$(learner) STAMP= && ) true
 
 report: $(STAMP)
 	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)

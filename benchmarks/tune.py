@@ -1,15 +1,25 @@
-"""Tune one learner (SPEC §7): a resumable Optuna study, then its trials CSV and best values.
+"""Tune one learner on one scenario (SPEC §7, §9): a resumable Optuna study, then its
+trials CSV and best values.
 
-    python -m benchmarks.tune dqn [--trials 16] [--jobs 2] [--out runs/tuning]
-                              [--export results/tuning] [hydra overrides ...]
+    python -m benchmarks.tune dqn [--scenario search] [--space wide] [--trials 16]
+                              [--jobs 2] [--out runs/tuning] [--export results/tuning]
+                              [--adopt] [hydra overrides ...]
 
 The study itself is a Hydra multirun of `benchmarks.train` with the Optuna sweeper
-(`conf/tune.yaml`: env=search, seeds 100 and 101, the `tune` budget, one search space for
-every learner). Its sqlite file `<out>/<algo>.db` makes it resumable: this command counts
-the trials already finished and launches only the rest, so `--trials 16` twice runs 16
-trials, and `--trials 24` later adds 8. Then it writes `<export>/<algo>_trials.csv`
-(every trial: values, parameters, state, duration) and `<export>/<algo>_best.yaml` (the
-best trial's `algo.*` values, ready to become `conf/algo/<algo>.yaml`, and the cost).
+(`conf/tune.yaml`: seeds 100 and 101, the `tune` budget, one search space for every
+learner from `conf/tune_space/`). Its sqlite file `<out>/<scenario>/<study>.db` makes it
+resumable: this command counts the trials already finished and launches only the rest,
+so `--trials 16` twice runs 16 trials, and `--trials 24` later adds 8. A study keeps the
+space it started with (a resume with another is refused). Then it writes
+`<export>/<scenario>/<study>_trials.csv` (every trial: values, parameters, state,
+duration) and `<study>_best.yaml` (the best trial's `algo.*` values, the space, the cost).
+`--adopt` makes those values the scenario's defaults: it writes
+`conf/hparams_by_scenario/tuned_<scenario>_<algo>.yaml`, which the env preset picks over
+`conf/algo/<algo>.yaml` (search's values, which stay the fallback of every scenario).
+
+The study is named after the learner and its fixed `algo.*` overrides, so a variant is a
+study of its own: `python -m benchmarks.tune podqn --scenario unknown algo.front_end=linear`
+is `podqn@front_end=linear`.
 """
 
 from __future__ import annotations
@@ -27,52 +37,112 @@ from algos.registry import LEARNERS
 from algos.run_folder import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
+SCENARIOS = tuple(sorted(path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")))
+SPACES = tuple(sorted(path.stem for path in (ROOT / "conf" / "tune_space").glob("*.yaml")))
+DEFAULT_SPACE = "wide"
+LEGACY_SPACE = "narrow"
+"""The space of a study that predates the `space` record: the committed search studies."""
+DEFAULTS_DIR = ROOT / "conf" / "hparams_by_scenario"
 DONE_STATES = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL)
 SAMPLER_SEED = 74
 """The TPE sampler's seed for a fresh study; a resumed one adds the trials already done,
 so a continued study does not redraw its first (random start-up) trials."""
 
 
-def storage_url(out: Path, algo: str) -> str:
-    return f"sqlite:///{out / f'{algo}.db'}"
+def study_name(algo: str, overrides: Sequence[str]) -> str:
+    """The learner plus its fixed `algo.*` overrides: `podqn@front_end=linear`."""
+    fixed = sorted(o.removeprefix("algo.") for o in overrides if o.startswith("algo."))
+    return f"{algo}@{','.join(fixed)}" if fixed else algo
 
 
-def finished_trials(out: Path, algo: str) -> int:
+def storage_url(out: Path, name: str) -> str:
+    return f"sqlite:///{out / f'{name}.db'}"
+
+
+def _load(out: Path, name: str) -> optuna.Study | None:
+    if not (out / f"{name}.db").is_file():
+        return None
+    return optuna.load_study(study_name=name, storage=storage_url(out, name))
+
+
+def finished_trials(out: Path, name: str) -> int:
     """Trials of the study that completed or failed (0 if there is no study yet)."""
-    if not (out / f"{algo}.db").is_file():
-        return 0
-    study = optuna.load_study(study_name=algo, storage=storage_url(out, algo))
-    return sum(trial.state in DONE_STATES for trial in study.trials)
+    study = _load(out, name)
+    return 0 if study is None else sum(trial.state in DONE_STATES for trial in study.trials)
 
 
-def run_study(algo: str, trials: int, jobs: int, out: Path, overrides: Sequence[str]) -> int:
+def study_space(out: Path, name: str) -> str | None:
+    """The search space a study was run with (None if there is no study yet)."""
+    study = _load(out, name)
+    return None if study is None else study.user_attrs.get("space", LEGACY_SPACE)
+
+
+def _record_space(out: Path, name: str, space: str) -> None:
+    study = optuna.create_study(
+        study_name=name, storage=storage_url(out, name), direction="maximize", load_if_exists=True
+    )
+    study.set_user_attr("space", space)
+
+
+def run_study(
+    algo: str, scenario: str, space: str, trials: int, jobs: int, out: Path,
+    overrides: Sequence[str],
+) -> int:  # fmt: skip
     """Launch the trials still to run; returns the sweep's exit status (0 if none to run)."""
-    done = finished_trials(out, algo)
+    name = study_name(algo, overrides)
+    recorded = study_space(out, name)
+    if recorded is not None and recorded != space:
+        raise SystemExit(
+            f"[tune] {scenario}/{name}: the study was run with --space {recorded}; "
+            f"continue it with --space {recorded} (or start another with --out)"
+        )
+    done = finished_trials(out, name)
     remaining = trials - done
     if remaining <= 0:
-        print(f"[tune] {algo}: {trials} trials already finished")
+        print(f"[tune] {scenario}/{name}: {trials} trials already finished")
         return 0
     out.mkdir(parents=True, exist_ok=True)
+    _record_space(out, name, space)
     command = [
         sys.executable, "-m", "benchmarks.train", "--config-name", "tune", "-m",
-        f"algo={algo}", f"out_dir={out}", f"hydra.sweeper.n_trials={remaining}",
+        f"algo={algo}", f"env={scenario}", f"tune_space={space}", f"out_dir={out}",
+        f"hydra.sweeper.study_name={name}", f"hydra.sweeper.n_trials={remaining}",
         f"hydra.sweeper.n_jobs={jobs}", f"hydra.launcher.n_jobs={jobs}",
-        f"hydra.sweeper.storage={storage_url(out, algo)}",
+        f"hydra.sweeper.storage={storage_url(out, name)}",
         f"hydra.sweeper.sampler.seed={SAMPLER_SEED + done}", *overrides,
     ]  # fmt: skip
-    print(f"[tune] {algo}: {remaining} of {trials} trials to run")
+    print(f"[tune] {scenario}/{name}: {remaining} of {trials} trials to run ({space} space)")
     return subprocess.run(command, cwd=ROOT, check=False).returncode
 
 
-def export(algo: str, out: Path, export_dir: Path) -> dict:
+def _describe(distribution: optuna.distributions.BaseDistribution) -> dict:
+    if isinstance(distribution, optuna.distributions.CategoricalDistribution):
+        return {"choices": list(distribution.choices)}
+    # optuna 2.x (hydra-optuna-sweeper's pin) names the log scale in the class, not a field
+    log = getattr(distribution, "log", type(distribution).__name__.startswith(("Log", "IntLog")))
+    return {"low": distribution.low, "high": distribution.high, "log": log}
+
+
+def _space_of(study: optuna.Study) -> dict:
+    """Each parameter's range over the study's trials (what the study searched)."""
+    space = {}
+    for trial in study.trials:
+        for key, distribution in trial.distributions.items():
+            space[key.removeprefix("algo.")] = _describe(distribution)
+    return dict(sorted(space.items()))
+
+
+def export(name: str, scenario: str, out: Path, export_dir: Path) -> dict:
     """Write the trials CSV and the best values; return the best-values document."""
-    study = optuna.load_study(study_name=algo, storage=storage_url(out, algo))
+    study = _load(out, name)
+    if study is None:
+        raise SystemExit(f"[tune] {scenario}/{name}: no study under {out}")
     frame = study.trials_dataframe()
     export_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(export_dir / f"{algo}_trials.csv", frame.to_csv(index=False))
+    atomic_write_text(export_dir / f"{name}_trials.csv", frame.to_csv(index=False))
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if not complete:
-        raise SystemExit(f"[tune] {algo}: no completed trial to export")
+        raise SystemExit(f"[tune] {scenario}/{name}: no completed trial to export")
     best = study.best_trial
     seconds = sum(
         (t.datetime_complete - t.datetime_start).total_seconds()
@@ -80,7 +150,10 @@ def export(algo: str, out: Path, export_dir: Path) -> dict:
         if t.datetime_complete is not None and t.datetime_start is not None
     )
     document = {
-        "algo": algo,
+        "algo": name.split("@", 1)[0],
+        "study": name,
+        "scenario": scenario,
+        "space": study.user_attrs.get("space", LEGACY_SPACE),
         "objective": "mean over tuning seeds of mean targets found over the last 5 evaluations",
         "best_value": float(best.value),
         "best_trial": best.number,
@@ -88,29 +161,64 @@ def export(algo: str, out: Path, export_dir: Path) -> dict:
         "trials_failed": sum(t.state == optuna.trial.TrialState.FAIL for t in study.trials),
         "trial_seconds_total": round(seconds, 1),
         "values": {k.removeprefix("algo."): v for k, v in sorted(best.params.items())},
+        "distributions": _space_of(study),
     }
-    atomic_write_text(export_dir / f"{algo}_best.yaml", yaml.safe_dump(document, sort_keys=False))
+    atomic_write_text(export_dir / f"{name}_best.yaml", yaml.safe_dump(document, sort_keys=False))
     return document
+
+
+def adopt(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
+    """Make a study's best values its scenario's defaults for its learner."""
+    algo, scenario = document["algo"], document["scenario"]
+    if document["study"] != algo:
+        raise SystemExit(
+            f"[tune] {document['study']} is a variant; its values are not {algo}'s defaults "
+            "(pass them as overrides where the variant runs)"
+        )
+    if scenario == "search":
+        raise SystemExit(
+            "[tune] search's values are conf/algo/<algo>.yaml, every scenario's fallback: "
+            "edit that file (a test checks it against results/tuning/search/)"
+        )
+    path = defaults_dir / f"tuned_{scenario}_{algo}.yaml"
+    header = (
+        "# @package algo\n"
+        f"# {algo}'s defaults on env={scenario} (SPEC §9): the best trial of\n"
+        f"# results/tuning/{scenario}/{algo}_best.yaml (objective {document['best_value']:.2f}, "
+        f"trial {document['best_trial']}), written by `benchmarks.tune --adopt`.\n"
+    )
+    defaults_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, header + yaml.safe_dump(document["values"], sort_keys=True))
+    return path
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.tune", description=__doc__)
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("algo", choices=LEARNERS, help="the learner to tune")
+    parser.add_argument("--scenario", choices=SCENARIOS, default="search", help="env preset")
+    parser.add_argument("--space", choices=SPACES, default=DEFAULT_SPACE, help="conf/tune_space/")
     parser.add_argument("--trials", type=int, default=16, help="total trials of the study")
     parser.add_argument("--jobs", type=int, default=2, help="trials run in parallel")
     parser.add_argument("--out", type=Path, default=Path("runs/tuning"))
     parser.add_argument("--export", type=Path, default=Path("results/tuning"))
+    parser.add_argument("--adopt", action="store_true", help="write the scenario's defaults")
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides, e.g. budget=smoke")
     args = parser.parse_intermixed_args(argv)
     if args.trials < 1 or args.jobs < 1:
         parser.error("--trials and --jobs must be >= 1")
-    status = run_study(args.algo, args.trials, args.jobs, args.out.resolve(), args.overrides)
+    out = args.out.resolve() / args.scenario
+    status = run_study(
+        args.algo, args.scenario, args.space, args.trials, args.jobs, out, args.overrides
+    )
     if status != 0:
         print(f"[tune] the sweep exited with status {status}", file=sys.stderr)
         return status
-    document = export(args.algo, args.out.resolve(), args.export)
+    name = study_name(args.algo, args.overrides)
+    document = export(name, args.scenario, out, args.export / args.scenario)
     print(yaml.safe_dump(document, sort_keys=False), end="")
+    if args.adopt:
+        print(f"[tune] adopted: {adopt(document).relative_to(ROOT)}")
     return 0
 
 

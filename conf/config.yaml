@@ -13,6 +13,10 @@ defaults:
   # hparams=paper puts the paper's Table 1 settings over a learner's tuned defaults.
   - hparams: tuned
   - optional hparams_by_algo: ${hparams}_${algo}
+  # A scenario's own tuned values (SPEC §9), where its study exists: the env preset picks
+  # conf/hparams_by_scenario/tuned_<env>_<algo>.yaml over conf/algo/<algo>.yaml's values
+  # (tuned on search). hparams=search keeps search's values on every scenario.
+  - optional hparams_by_scenario: ${hparams}_${env}_${algo}
   - _self_
 
 hydra:

@@ -1,13 +1,15 @@
-# A tuning study of one learner (SPEC §7), run by `make tune ALGO=<name>`:
-#   python -m benchmarks.train --config-name tune -m algo=dqn
-# Optuna (TPE) through hydra-optuna-sweeper, on env=search with tuning seeds disjoint from
-# the reporting seeds; each trial trains every seed of `seeds` and returns the mean over
+# A tuning study of one learner on one scenario (SPEC §7, §9), run by
+# `make tune ALGO=<name> [SCENARIO=search]`, i.e. benchmarks/tune.py, which runs
+#   python -m benchmarks.train --config-name tune -m algo=dqn env=<scenario> tune_space=<space>
+# Optuna (TPE) through hydra-optuna-sweeper, with tuning seeds disjoint from the reporting
+# seeds; each trial trains every seed of `seeds` and returns the mean over
 # seeds of the mean targets found over the last 5 evaluations. The study lives in a
 # sqlite file under runs/tuning/, so an interrupted study continues where it stopped.
-# Every learner gets the same budget, trial count and search space (where it applies:
-# benchmarks/tune_space.py adds the target-update parameters by rule).
+# Every learner gets the same budget, trial count and search space (conf/tune_space/, where
+# it applies: benchmarks/tune_space.py adds the target-update parameters by rule).
 defaults:
   - config
+  - tune_space: wide
   - override env: search
   - override budget: tune
   - override hydra/sweeper: optuna
@@ -31,11 +33,5 @@ hydra:
       seed: 74  # benchmarks/tune.py adds the trials already done when resuming
       n_startup_trials: 6
     custom_search_space: benchmarks.tune_space.target_update_space
-    params:
-      algo.lr: tag(log, interval(1e-4, 3e-3))
-      algo.updates_per_episode: choice(0.5, 1, 2, 4, 8)
-      algo.batch_episodes: choice(4, 8, 16, 32)
-      algo.gamma: choice(0.9, 0.95, 0.99)
-      algo.reward_scale: choice(0.01, 0.1, 1.0)
   launcher:
     n_jobs: 2

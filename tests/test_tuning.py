@@ -36,13 +36,63 @@ def test_hparams_paper_leaves_non_learners_alone(name):
     )
 
 
+COMMITTED_STUDIES = sorted((tune.ROOT / "results" / "tuning").glob("*/*_best.yaml"))
+
+
 @pytest.mark.parametrize("name", LEARNERS)
-def test_each_learners_defaults_are_its_committed_studys_best_values(name):
-    """conf/algo/<name>.yaml holds results/tuning/<name>_best.yaml's values (SPEC §7)."""
-    best = yaml.safe_load((tune.ROOT / "results" / "tuning" / f"{name}_best.yaml").read_text())
-    algo = compose_config(f"algo={name}").algo
-    assert best["algo"] == name and best["trials_complete"] == 16
+def test_every_learner_has_a_committed_search_study(name):
+    best = yaml.safe_load(
+        (tune.ROOT / "results" / "tuning" / "search" / f"{name}_best.yaml").read_text()
+    )
+    assert (best["algo"], best["scenario"], best["space"]) == (name, "search", "narrow")
+    assert best["trials_complete"] == 16
+
+
+@pytest.mark.parametrize(
+    "path", COMMITTED_STUDIES, ids=[f"{p.parent.name}/{p.stem}" for p in COMMITTED_STUDIES]
+)
+def test_a_learners_defaults_on_a_scenario_are_its_committed_studys_best_values(path):
+    """conf/algo/<name>.yaml holds search's values (SPEC §7); a scenario with a study of its
+    own has them in conf/hparams_by_scenario/, picked by the env preset (SPEC §9)."""
+    best = yaml.safe_load(path.read_text())
+    if best["study"] != best["algo"]:
+        pytest.skip(f"{best['study']} is a variant: its values are overrides, not defaults")
+    algo = compose_config(f"algo={best['algo']}", f"env={best['scenario']}").algo
     assert {key: getattr(algo, key) for key in best["values"]} == best["values"]
+
+
+def test_every_scenario_defaults_file_comes_from_a_committed_study():
+    for path in tune.DEFAULTS_DIR.glob("tuned_*.yaml"):
+        scenario, algo = path.stem.removeprefix("tuned_").rsplit("_", 1)
+        study = tune.ROOT / "results" / "tuning" / scenario / f"{algo}_best.yaml"
+        assert study.is_file(), f"{path.name} has no study {study}"
+
+
+def _scenario_defaults(tmp_path, *overrides):
+    """Compose with a scenario defaults file for dqn on unknown in an extra search path."""
+    folder = tmp_path / "hparams_by_scenario"
+    folder.mkdir(exist_ok=True)
+    (folder / "tuned_unknown_dqn.yaml").write_text(
+        "# @package algo\nlr: 0.0042\nbatch_episodes: 16\n"
+    )
+    return compose_config(f"hydra.searchpath=[file://{tmp_path}]", "algo=dqn", *overrides).algo
+
+
+def test_the_env_preset_picks_its_scenarios_tuned_values(tmp_path):
+    search_tuned = compose_config("algo=dqn", "env=unknown").algo
+    picked = _scenario_defaults(tmp_path, "env=unknown")
+    assert (picked.lr, picked.batch_episodes) == (0.0042, 16)
+    assert picked.gamma == search_tuned.gamma  # the file's other fields stay search's
+    assert _scenario_defaults(tmp_path, "env=search").lr == search_tuned.lr
+    assert _scenario_defaults(tmp_path, "env=unknown", "hparams=search") == search_tuned
+    assert _scenario_defaults(tmp_path, "env=unknown", "hparams=paper").lr == TABLE_1["lr"]
+    assert _scenario_defaults(tmp_path, "env=unknown", "algo.lr=0.001").lr == 0.001
+
+
+def test_a_variant_is_a_study_of_its_own():
+    assert tune.study_name("podqn", ["budget=smoke"]) == "podqn"
+    overrides = ["algo.recurrent=false", "algo.front_end=linear", "env.n_uavs=4"]
+    assert tune.study_name("podqn", overrides) == "podqn@front_end=linear,recurrent=false"
 
 
 def test_an_explicit_override_beats_hparams_paper():
@@ -61,25 +111,52 @@ def test_tuning_config_composes_for_every_learner():
         cfg = compose("tune", overrides=["algo=qmix"], return_hydra_config=True)
     assert cfg.env.name == "search" and cfg.budget.name == "tune"
     assert list(cfg.seeds) == [100, 101] and cfg.seed == 100  # disjoint from seeds 0-4
-    assert set(cfg.hydra.sweeper.params) >= {"algo.lr", "algo.updates_per_episode"}
+    wide = cfg.hydra.sweeper.params
+    assert wide["algo.updates_per_episode"] == "choice(0.5, 1, 2, 4, 8, 16)"
+    assert wide["algo.lr"] == "tag(log, interval(1e-4, 5e-3))"
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        narrow = compose("tune", overrides=["tune_space=narrow"], return_hydra_config=True)
+    assert set(narrow.hydra.sweeper.params) == set(wide)
 
 
 @pytest.mark.xdist_group("sweep")
-def test_a_study_resumes_to_its_trial_count_and_exports(tmp_path):
+def test_a_study_resumes_to_its_trial_count_exports_and_adopts(tmp_path):
     out, export = tmp_path / "tuning", tmp_path / "export"
     arguments = ["dqn", "--jobs", "1", "--out", str(out), "--export", str(export)]
+    arguments += ["--scenario", "unknown", "--space", "narrow"]
     smoke = ["budget=smoke", "budget.total_frames=800"]
     assert tune.main([*arguments, "--trials", "2", *smoke]) == 0
-    assert tune.finished_trials(out, "dqn") == 2
+    assert tune.finished_trials(out / "unknown", "dqn") == 2
     assert tune.main([*arguments, "--trials", "2", *smoke]) == 0  # nothing left to run
-    assert tune.finished_trials(out, "dqn") == 2
+    assert tune.finished_trials(out / "unknown", "dqn") == 2
     assert tune.main([*arguments, "--trials", "3", *smoke]) == 0  # one more
-    trials = pd.read_csv(export / "dqn_trials.csv")
+    trials = pd.read_csv(export / "unknown" / "dqn_trials.csv")
     assert len(trials) == 3 and set(trials["state"]) == {"COMPLETE"}
     assert trials["value"].between(0, 15).all()
-    best = yaml.safe_load((export / "dqn_best.yaml").read_text())
+    best = yaml.safe_load((export / "unknown" / "dqn_best.yaml").read_text())
     assert best["best_value"] == pytest.approx(trials["value"].max())
     assert set(best["values"]) >= {"lr", "updates_per_episode", "batch_episodes", "target_update"}
-    # Each trial trained both tuning seeds in its own folder.
-    assert len(list(out.glob("smoke@*/search/dqn@*/n3/seed100/summary.json"))) == 3
-    assert len(list(out.glob("smoke@*/search/dqn@*/n3/seed101/summary.json"))) == 3
+    assert (best["scenario"], best["space"]) == ("unknown", "narrow")
+    assert best["distributions"]["updates_per_episode"] == {"choices": [0.5, 1, 2, 4, 8]}
+    # Each trial trained both tuning seeds in its own folder, on the scenario asked for.
+    assert len(list(out.glob("unknown/smoke@*/unknown/dqn@*/n3/seed100/summary.json"))) == 3
+    assert len(list(out.glob("unknown/smoke@*/unknown/dqn@*/n3/seed101/summary.json"))) == 3
+    # A study keeps its space: continuing it with another is refused before any trial.
+    with pytest.raises(SystemExit, match="--space narrow"):
+        tune.main([*arguments[:-1], "wide", "--trials", "4", *smoke])
+    assert tune.finished_trials(out / "unknown", "dqn") == 3
+    # Adopted, the best values are what env=unknown composes for dqn.
+    written = tune.adopt(best, tmp_path / "conf" / "hparams_by_scenario")
+    assert written.name == "tuned_unknown_dqn.yaml"
+    algo = compose_config(
+        f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "algo=dqn", "env=unknown"
+    ).algo
+    assert {key: getattr(algo, key) for key in best["values"]} == best["values"]
+
+
+def test_adopt_refuses_a_variant_and_search():
+    document = {"algo": "podqn", "study": "podqn@front_end=linear", "scenario": "unknown"}
+    with pytest.raises(SystemExit, match="variant"):
+        tune.adopt(document)
+    with pytest.raises(SystemExit, match="conf/algo"):
+        tune.adopt({**document, "study": "podqn", "scenario": "search"})

@@ -1,5 +1,5 @@
 # Double DQN target (online argmax, target value).
-# Tuned defaults (SPEC §7): the best trial of results/tuning/double_dqn_best.yaml
+# Tuned defaults (SPEC §7): the best trial of results/tuning/search/double_dqn_best.yaml
 # (objective 14.92, trial 12); `hparams=paper` restores Table 1.
 defaults:
   - double_dqn_schema

@@ -1,5 +1,5 @@
 # Independent DQN with a shared MLP.
-# Tuned defaults (SPEC §7): the best trial of results/tuning/dqn_best.yaml
+# Tuned defaults (SPEC §7): the best trial of results/tuning/search/dqn_best.yaml
 # (objective 14.95, trial 7); `hparams=paper` restores Table 1.
 defaults:
   - dqn_schema

@@ -1,5 +1,5 @@
 # Dueling head (TorchRL DuelingMlpDQNet), DQN target.
-# Tuned defaults (SPEC §7): the best trial of results/tuning/dueling_dqn_best.yaml
+# Tuned defaults (SPEC §7): the best trial of results/tuning/search/dueling_dqn_best.yaml
 # (objective 14.99, trial 7); `hparams=paper` restores Table 1.
 defaults:
   - dueling_dqn_schema

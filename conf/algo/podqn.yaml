@@ -1,5 +1,5 @@
 # PODQN (Table 1's network): recurrent dueling double DQN.
-# Tuned defaults (SPEC §7): the best trial of results/tuning/podqn_best.yaml
+# Tuned defaults (SPEC §7): the best trial of results/tuning/search/podqn_best.yaml
 # (objective 12.32, trial 4); `hparams=paper` restores Table 1.
 defaults:
   - podqn_schema

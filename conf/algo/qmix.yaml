@@ -1,5 +1,5 @@
 # Recurrent agents, team reward, monotonic mixer on the global state.
-# Tuned defaults (SPEC §7): the best trial of results/tuning/qmix_best.yaml
+# Tuned defaults (SPEC §7): the best trial of results/tuning/search/qmix_best.yaml
 # (objective 13.68, trial 13); `hparams=paper` restores Table 1.
 defaults:
   - qmix_schema

@@ -1,5 +1,5 @@
 # Recurrent agents, team reward, Q_team = sum of Q_i.
-# Tuned defaults (SPEC §7): the best trial of results/tuning/vdn_best.yaml
+# Tuned defaults (SPEC §7): the best trial of results/tuning/search/vdn_best.yaml
 # (objective 12.74, trial 4); `hparams=paper` restores Table 1.
 defaults:
   - vdn_schema

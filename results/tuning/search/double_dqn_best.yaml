@@ -1,0 +1,60 @@
+algo: double_dqn
+study: double_dqn
+scenario: search
+space: narrow
+objective: mean over tuning seeds of mean targets found over the last 5 evaluations
+best_value: 14.924999809265138
+best_trial: 12
+trials_complete: 16
+trials_failed: 0
+trial_seconds_total: 2803.5
+values:
+  batch_episodes: 32
+  gamma: 0.95
+  lr: 0.002827254142499341
+  reward_scale: 0.01
+  target_update: soft
+  tau: 0.023408044186278766
+  updates_per_episode: 8
+distributions:
+  batch_episodes:
+    choices:
+    - 4
+    - 8
+    - 16
+    - 32
+  gamma:
+    choices:
+    - 0.9
+    - 0.95
+    - 0.99
+  hard_update_interval:
+    choices:
+    - 50
+    - 100
+    - 200
+    - 400
+  lr:
+    low: 0.0001
+    high: 0.003
+    log: true
+  reward_scale:
+    choices:
+    - 0.01
+    - 0.1
+    - 1.0
+  target_update:
+    choices:
+    - hard
+    - soft
+  tau:
+    low: 0.005
+    high: 0.1
+    log: true
+  updates_per_episode:
+    choices:
+    - 0.5
+    - 1
+    - 2
+    - 4
+    - 8
