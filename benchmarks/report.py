@@ -76,6 +76,7 @@ from benchmarks.sweep_runs import (
     discover_runs,
 )
 from benchmarks.table4 import EVALUATIONS, NORMALISED, table4_frame, table4_markdown
+from conf.run_identity import canonical_label
 
 DEFAULT_LAST_EVALS = 5  # SPEC §7: a cell's score is the mean of its last 5 evaluations
 OPTIONAL_VERSIONS = ("python", "uav_search_bench")
@@ -246,7 +247,11 @@ def _select(
     """The requested grid's finished runs, and missing.txt written for the rest."""
     runs = discover_runs(sweep_dir)
     scenarios = list(scenarios or sorted({r.key.scenario for r in runs}))
-    algos = list(algos or _with_extras(ALGOS, (r.key.algo for r in runs)))
+    algos = (
+        [canonical_label(a) for a in algos]
+        if algos
+        else _with_extras(ALGOS, (r.key.algo for r in runs))
+    )
     n_uavs = list(n_uavs or _with_extras(N_UAVS, (r.key.n_uavs for r in runs)))
     runs = [
         r

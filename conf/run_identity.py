@@ -26,6 +26,9 @@ from collections.abc import Iterable, Mapping
 from pathlib import Path
 from typing import Any
 
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from hydra.errors import HydraException
+
 from conf.added_fields import without_added_defaults
 
 PRESENTATION_KEYS = (
@@ -169,6 +172,35 @@ def _group_of(key: str) -> str:
     return section if section in ("budget", "env") else "algo"
 
 
+def canonical_override(text: str) -> str:
+    """One spelling per override, whichever way it was typed or launched.
+
+    A multirun job sees its overrides re-rendered by the sweeper (`algo.recurrent=false`
+    becomes `algo.recurrent=False`, `algo.lr=1e-3` becomes `algo.lr=0.001`) while a single
+    run sees them as typed; both get the sweeper's rendering here, with booleans in YAML's
+    lower case, so the same config names the same folder either way.
+    """
+    try:
+        override = OverridesParser.create().parse_override(text)
+        if override.is_sweep_override() or override.is_delete():
+            return text
+        value = override.value()
+        rendered = (
+            str(value).lower() if isinstance(value, bool) else override.get_value_element_as_str()
+        )
+    except HydraException:  # not an override (a label part): leave it as it is
+        return text
+    return f"{override.get_key_element()}={rendered}"
+
+
+def canonical_label(label: str) -> str:
+    """`podqn@algo.recurrent=False` spelled as its folder is: `podqn@algo.recurrent=false`."""
+    algo, _, variant = label.partition("@")
+    if not variant:
+        return label
+    return f"{algo}@{','.join(canonical_override(part) for part in variant.split(','))}"
+
+
 def folder_variant(overrides: Iterable[str], group: str) -> str:
     """Suffix for a path level: "" or "@k=v,..." from the task overrides of that section.
 
@@ -180,7 +212,7 @@ def folder_variant(overrides: Iterable[str], group: str) -> str:
     if group not in VARIANT_GROUPS:
         raise ValueError(f"variant group must be one of {VARIANT_GROUPS}, got {group!r}")
     chosen = sorted(
-        str(o)
+        canonical_override(str(o))
         for o in overrides
         if _group_of(key := _override_key(str(o))) == group
         and key not in PATH_KEYS

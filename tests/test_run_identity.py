@@ -7,8 +7,10 @@ from pathlib import Path
 
 import pytest
 import yaml
+from hydra._internal.core_plugins.basic_sweeper import BasicSweeper
+from hydra.core.override_parser.overrides_parser import OverridesParser
 
-from conf.run_identity import config_differences, fingerprint, folder_variant
+from conf.run_identity import canonical_label, config_differences, fingerprint, folder_variant
 
 RESULTS = Path(__file__).resolve().parents[1] / "results"
 
@@ -74,6 +76,20 @@ def test_fingerprint_ignores_the_seed_only():
 )
 def test_folder_variant_carries_each_sections_overrides(overrides, group, expected):
     assert folder_variant(overrides, group) == expected
+
+
+@pytest.mark.parametrize(
+    "typed",
+    ["algo.recurrent=false", "algo.double=False", "algo.lr=1e-3", "hparams=paper", "algo.tau=5e-2"],
+)
+def test_a_single_run_and_a_multirun_job_name_one_folder(typed):
+    """The sweeper re-renders a job's overrides (false -> False, 1e-3 -> 0.001); a single
+    run keeps them as typed. Both must land in one folder, which a report finds by label."""
+    parsed = OverridesParser.create().parse_overrides([typed])
+    (launched,) = BasicSweeper.split_arguments(parsed, max_batch_size=None)[0][0]
+    assert folder_variant([typed], "algo") == folder_variant([launched], "algo")
+    label = f"podqn{folder_variant([typed], 'algo')}"
+    assert canonical_label(f"podqn@{launched}") == canonical_label(f"podqn@{typed}") == label
 
 
 def test_long_variants_stay_short_and_distinct():
