@@ -1,7 +1,8 @@
 """Reference policies (SPEC §6): registry entries that do not learn.
 
 They anchor every table: `keep_yaw` (the constant action that solves the paper's corner
-scenario), `prior_seek` (fly to the listed targets' centroid: what a perfect prior buys)
+scenario), `prior_seek` (fly to the listed targets' centroid, or with several clusters
+the UAVs dealt among their centroids, `algos.prior_clusters`: what a perfect prior buys)
 and `lawnmower` (sweep the map in strips: coverage without a prior).
 
 Each reads ONLY what SPEC §6 allows: the UAV's own reading (the first 5 features of every
@@ -38,14 +39,13 @@ from torchrl.envs import InitTracker, TensorDictPrimer, Transform
 
 from algos.base import ACTION_KEY, AlgoConfig, Algorithm
 from algos.networks import OBS_KEY
+from algos.prior_clusters import ClusterPlan, cluster_plan
 from envs.dynamics import YAW_STEP, state_target_positions, wrap_angle
 from envs.realism import load_obstacles
 
 KEEP, TURN_LEFT, TURN_RIGHT = 0, 1, 2  # +10 deg is counter-clockwise (envs.dynamics)
 KEEP_TOLERANCE = math.radians(5.0)
 """Keep the yaw when the bearing to the goal is within this (half a turn step)."""
-SEEK_RADIUS = 3.0
-"""prior_seek: goal i lies this far from the listed centroid, at angle 2*pi*i/n."""
 ORBIT_RADIUS = 2.0
 """prior_seek: within this distance of its goal a UAV turns +10 deg every step."""
 WAYPOINT_KEY = ("agents", "waypoint")
@@ -152,7 +152,7 @@ def seek(
 
 
 class PriorSeekActor(ReferenceActor):
-    """UAV i flies to its goal on a 3-unit circle around the listed centroid, then orbits."""
+    """UAV i flies to its goal on a 3-unit ring around its listed cluster, then orbits."""
 
     def __init__(self, goals: torch.Tensor, width: float, height: float):
         super().__init__(width, height)
@@ -165,33 +165,22 @@ class PriorSeekActor(ReferenceActor):
 
 
 class OracleActor(ReferenceActor):
-    """prior_seek around the centroid of the episode's actual targets (from "state")."""
+    """prior_seek around the centroids of the episode's actual targets (from "state")."""
 
-    def __init__(self, ring: torch.Tensor, width: float, height: float):
+    def __init__(self, plan: ClusterPlan, width: float, height: float):
         super().__init__(width, height)
-        self.register_buffer("ring", ring)  # [n, 2]: UAV i's goal offset from the centroid
+        self.plan = plan  # the clusters of the listed targets, and each UAV's ring slot
         self.in_keys = [OBS_KEY, STATE_KEY]
 
     def forward(self, tensordict: TensorDictBase) -> TensorDictBase:
         position, yaw = self.pose(tensordict)
-        n_uavs = self.ring.shape[0]
+        n_uavs = self.plan.assignment.shape[0]
         targets = state_target_positions(  # [*, m, 2]
             tensordict.get(STATE_KEY), n_uavs, self.width, self.height
         )
-        goal = targets.mean(dim=-2, keepdim=True) + self.ring.to(position)  # [*, n, 2]
+        goal = self.plan.goals(targets)  # [*, n, 2]
         tensordict.set(ACTION_KEY, seek(position, yaw, goal, self.discs))
         return tensordict
-
-
-def seek_ring(n: int) -> torch.Tensor:
-    """Every UAV's goal offset `[n, 2]`: SEEK_RADIUS from the centroid at angle 2*pi*i/n."""
-    angle = 2 * math.pi * torch.arange(n, dtype=torch.float32) / n
-    return SEEK_RADIUS * torch.stack((torch.cos(angle), torch.sin(angle)), dim=-1)
-
-
-def prior_seek_goals(listed: torch.Tensor, n: int) -> torch.Tensor:
-    """Goal of every UAV `[n, 2]`: SEEK_RADIUS from the listed centroid at angle 2*pi*i/n."""
-    return listed.to(torch.float32).mean(dim=0) + seek_ring(n)
 
 
 def turning_radius(speed: float) -> float:
@@ -319,6 +308,8 @@ class ReferencePolicy(Algorithm):
         self.env_config = env.config
         listed, _ = env.config.load_targets()  # the prior: listed positions only
         self.listed_targets = listed
+        # prior_seek and oracle: the prior's clusters (one for Table 3), UAVs dealt to them
+        self.plan = cluster_plan(listed, self.n_agents, link_distance=2 * env.config.sensor_range)
         self.discs = load_obstacles(env.config)  # known map data (SPEC §8.4), or None
 
     def make_network(self):
@@ -340,7 +331,7 @@ class PriorSeek(ReferencePolicy):
     colour = "#8C564B"
 
     def make_actor(self):
-        goals = prior_seek_goals(self.listed_targets, self.n_agents)
+        goals = self.plan.goals(self.listed_targets.to(torch.float32))
         actor = PriorSeekActor(goals, self.env_config.width, self.env_config.height)
         return actor.avoiding(self.discs)
 
@@ -355,7 +346,7 @@ class Oracle(ReferencePolicy):
     ceiling = True
 
     def make_actor(self):
-        actor = OracleActor(seek_ring(self.n_agents), self.env_config.width, self.env_config.height)
+        actor = OracleActor(self.plan, self.env_config.width, self.env_config.height)
         return actor.avoiding(self.discs)
 
 

@@ -9,7 +9,8 @@ numbers: every policy meets the same spawns and target layouts). Scenarios (SPEC
 `paper` (corner spawn, fixed layout), `search` (random spawn, fixed layout) and
 `unknown` (random spawn, shifted layout), and SPEC §8.5's `noisy`, `comms`, `windy` and
 `obstacles` (conf/env presets; the references steer around the obstacles' discs and
-ignore the other axes, see `algos.references`).
+ignore the other axes, see `algos.references`), and `large` at 10 and 20 UAVs (issue 25;
+prior_seek and the oracle deal the UAVs among the prior's clusters, `algos.prior_clusters`).
 """
 
 from __future__ import annotations
@@ -38,7 +39,11 @@ SCENARIOS = {
     "unknown": {"spawn": "random", "layout": "shifted"},
     # SPEC §8.5: the realism presets, as conf/env defines them.
     **{name: scenario_fields(name) for name in ("noisy", "comms", "windy", "obstacles")},
+    # Issue 25: beyond five UAVs, at its own UAV counts (SCENARIO_UAVS).
+    "large": {k: v for k, v in scenario_fields("large").items() if k != "n_uavs"},
 }
+SCENARIO_UAVS = {"large": (10, 20)}
+"""UAV counts of a scenario built for other swarm sizes than --n-uavs (3, 4, 5)."""
 CSV_COLUMNS = ("scenario", "n_uavs", "algo", "episodes", "seed", *EPISODE_METRICS)
 """A cell, then every statistic the evaluation returns (the env's list, so none is missing)."""
 TABLE = (
@@ -72,7 +77,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict]:
     print(text_table.header(TABLE))
     started, rows = time.perf_counter(), []
     for scenario in SCENARIOS:
-        for n_uavs in args.n_uavs:
+        for n_uavs in SCENARIO_UAVS.get(scenario, args.n_uavs):
             cell = [measure(name, scenario, n_uavs, args.episodes, args.seed) for name in POLICIES]
             rows += cell
             line = {"scenario": scenario, "n_uavs": n_uavs}

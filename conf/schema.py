@@ -161,10 +161,8 @@ class TrainConfig:
     def input_files(self) -> dict[str, str]:
         """{dotted key: path} of every file the config names (their contents are part of
         the run's identity, `conf.run_identity.input_digests`)."""
-        named = {f"env.{name}": getattr(self.env, name) for name in self.env.FILE_FIELDS}
-        if self.env.obstacles_file:  # a bare shipped name resolves into envs/data (SPEC §8.4)
-            named["env.obstacles_file"] = str(self.env.obstacles_path())
-        return {key: path for key, path in named.items() if path}
+        named = {f"env.{name}": self.env.file_path(name) for name in self.env.FILE_FIELDS}
+        return {key: str(path) for key, path in named.items() if path is not None}
 
 
 def _qualified(section: str, message: str, config_class: type) -> str:

@@ -71,7 +71,8 @@ class EnvConfig:
     spawn: str = "corner"
     """Initial placement: corner | edge | random."""
     targets_file: str = ""
-    """CSV with header id,determinate,x,y; empty means the paper's Table 3 (shipped)."""
+    """CSV with header id,determinate,x,y (a path, or the name of one shipped in envs/data);
+    empty means the paper's Table 3 (shipped)."""
     layout: str = "fixed"
     """Target layout per episode: fixed (as listed) | shifted (one random offset) | uniform."""
     target_jitter: float = 2.0
@@ -222,22 +223,30 @@ class EnvConfig:
                 "comm_range=None and comm_delay=0"
             )
 
-    def obstacles_path(self) -> Path | None:
-        """The obstacles file to read: as given, else a file of that name shipped in envs/data."""
-        if not self.obstacles_file:
+    def file_path(self, field: str) -> Path | None:
+        """The file a `FILE_FIELDS` field names: as given, else the file of that bare name
+        shipped in envs/data (`large_targets.csv`, `obstacles_search.csv`); None if unset."""
+        if field not in self.FILE_FIELDS:
+            raise ValueError(f"{field!r} is not a file field; allowed: {self.FILE_FIELDS}")
+        value = getattr(self, field)
+        if not value:
             return None
-        path = Path(self.obstacles_file).expanduser()
-        if path.is_file() or path.name != self.obstacles_file:
+        path = Path(value).expanduser()
+        if path.is_file() or path.name != value:
             return path
-        shipped = resources.files("envs.data").joinpath(self.obstacles_file)
+        shipped = resources.files("envs.data").joinpath(value)
         return Path(str(shipped)) if shipped.is_file() else path
+
+    def obstacles_path(self) -> Path | None:
+        """The obstacles file to read (SPEC §8.4), or None."""
+        return self.file_path("obstacles_file")
 
     def load_targets(self) -> tuple[torch.Tensor, torch.Tensor]:
         """Positions [m, 2] (float32) and determinate flags [m] (bool) from the targets file."""
-        if self.targets_file:
-            path = Path(self.targets_file).expanduser()
+        path = self.file_path("targets_file")
+        if path is not None:
             if not path.is_file():
-                raise ConfigError(f"targets_file {str(path)!r} does not exist")
+                raise ConfigError(f"targets_file {self.targets_file!r} does not exist")
             text = path.read_text()
         else:
             path = Path(DEFAULT_TARGETS_FILE)

@@ -43,7 +43,9 @@ def test_repeated_constants_match_ours():
     assert evaluation.EVAL_SEED_OFFSET == EVAL_SEED_OFFSET
 
 
-SCENARIOS = ["comms", "dynamic", "noisy", "obstacles", "paper", "search", "unknown", "windy"]
+SCENARIOS = [
+    "comms", "dynamic", "large", "noisy", "obstacles", "paper", "search", "unknown", "windy"
+]  # fmt: skip
 
 
 def test_every_scenario_is_listed():

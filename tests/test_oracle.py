@@ -112,3 +112,5 @@ def test_reference_policies_cli_measures_the_oracle(tmp_path):
     table = pd.read_csv(out)
     unknown = table[table["scenario"] == "unknown"].set_index("algo")["targets_found"]
     assert not math.isnan(unknown["oracle"]) and unknown["oracle"] >= unknown["prior_seek"]
+    large = table[table["scenario"] == "large"]  # at its own swarm sizes, not --n-uavs
+    assert set(large["n_uavs"]) == {10, 20} and large["targets_found"].between(0, 45).all()

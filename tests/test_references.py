@@ -135,9 +135,10 @@ def test_prior_seek_goes_to_its_goal_then_orbits_within_2_units():
 
 def test_prior_seek_reads_the_listed_targets_of_the_targets_file(tmp_path):
     path = tmp_path / "targets.csv"
-    path.write_text("id,determinate,x,y\n1,true,10,10\n2,false,20,10\n3,true,15,25\n")
+    # one cluster (every pair closer than twice the sensor range), centroid (15, 13.33)
+    path.write_text("id,determinate,x,y\n1,true,10,10\n2,false,20,10\n3,true,15,20\n")
     algo, _ = build("prior_seek", n_uavs=2, targets_file=str(path))
-    expected = torch.tensor([[15.0 + 3.0, 15.0], [15.0 - 3.0, 15.0]])
+    expected = torch.tensor([[15.0 + 3.0, 40 / 3], [15.0 - 3.0, 40 / 3]])
     torch.testing.assert_close(algo.make_actor().goals, expected, atol=1e-5, rtol=0)
 
 
