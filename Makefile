@@ -21,7 +21,7 @@ space  := $(subst ,, )
 
 TRIALS ?= 16
 
-.PHONY: install test lint format demo bench-env bench-train smoke reproduce report tune lock clean benchmarl \
+.PHONY: install test lint format demo bench-env bench-scale bench-train smoke reproduce report tune lock clean benchmarl \
 	results-search-hparams-paper ablate tune-all
 
 install: $(STAMP)
@@ -50,6 +50,11 @@ demo: $(STAMP)
 
 bench-env: $(STAMP)
 	$(PY) -m benchmarks.env_throughput
+
+# Issue 25: env speed and memory against n and num_envs, each learner's update against n,
+# each point in its own process (peak memory), with fitted log-log exponents and a PNG.
+bench-scale: $(STAMP)
+	$(PY) -m benchmarks.scale_costs --out results/bench_scale $(ARGS)
 
 bench-train: $(STAMP)
 	$(PY) -m benchmarks.train_throughput
