@@ -19,11 +19,12 @@ from torchrl.envs import EnvBase, InitTracker, TensorDictPrimer, Transform
 from torchrl.modules import EGreedyModule, QValueModule
 from torchrl.objectives import HardUpdate, LossModule, SoftUpdate
 
-from algos.networks import ACTION_VALUE_KEY, HIDDEN_KEY, OBS_KEY
+from algos.losses import RecurrentTDLoss, ScaledDQNLoss
+from algos.networks import ACTION_KEY, ACTION_VALUE_KEY, CHOSEN_VALUE_KEY, HIDDEN_KEY, OBS_KEY
+from conf.algo_base import AlgoConfig  # re-exported: every algorithm config's root
 from conf.checks import (
     ConfigValueError,
     Rule,
-    check_fields,
     nonnegative_float,
     one_of,
     positive_float,
@@ -31,24 +32,8 @@ from conf.checks import (
     unit_interval,
 )
 
-ACTION_KEY = ("agents", "action")
-CHOSEN_VALUE_KEY = ("agents", "chosen_action_value")
 TARGET_UPDATES = ("hard", "soft")
 LOSS_FUNCTIONS = ("l2", "smooth_l1", "l1")
-
-
-@dataclass
-class AlgoConfig:
-    """What every registry entry has: its name. Non-learning entries need nothing else."""
-
-    name: str = "random"
-    """Registry name (`algos.registry.ALGORITHMS`); selects the algorithm class."""
-
-    RULES: ClassVar[dict[str, Rule]] = {"name": Rule("str")}
-
-    def validate(self) -> None:
-        """Raise naming the first field whose value its rule does not allow."""
-        check_fields(self, "algo", self.RULES)
 
 
 @dataclass
@@ -192,8 +177,6 @@ class Algorithm(ABC):
         Recurrent agents get `RecurrentTDLoss`: DQNLoss would bootstrap from a zeroed
         hidden state (algos/losses.py says why).
         """
-        from algos.losses import RecurrentTDLoss, ScaledDQNLoss  # they import this module
-
         if self.recurrent:
             return RecurrentTDLoss(
                 actor,

@@ -17,6 +17,7 @@ unchanged), the mixers, recurrent mode, the distance functions.
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
@@ -26,8 +27,10 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import DQNLoss, LossModule
 from torchrl.objectives.utils import distance_loss
 
-from algos.base import ACTION_KEY, CHOSEN_VALUE_KEY, Algorithm
-from algos.networks import ACTION_VALUE_KEY, OBS_KEY
+from algos.networks import ACTION_KEY, ACTION_VALUE_KEY, CHOSEN_VALUE_KEY, OBS_KEY
+
+if TYPE_CHECKING:  # annotations only: algos.base builds these losses (make_loss)
+    from algos.base import Algorithm
 
 MASK_KEY = ("collector", "mask")
 TEAM_VALUE_KEY = "chosen_action_value"

@@ -15,9 +15,9 @@ from torch import nn
 from torchrl.modules import QMixer, VDNMixer
 from torchrl.objectives import LossModule
 
-from algos.base import CHOSEN_VALUE_KEY, Algorithm, RecurrentConfig
+from algos.base import Algorithm, RecurrentConfig
 from algos.losses import TEAM_VALUE_KEY, RecurrentTDLoss
-from algos.networks import recurrent_qnet
+from algos.networks import CHOSEN_VALUE_KEY, recurrent_qnet
 from conf.checks import Rule, positive_int
 
 

@@ -18,6 +18,8 @@ OBS_KEY = ("agents", "observation")
 EMBEDDING_KEY = ("agents", "embedding")
 MEMORY_KEY = ("agents", "memory")
 HIDDEN_KEY = ("agents", "rnn_hidden")
+ACTION_KEY = ("agents", "action")
+CHOSEN_VALUE_KEY = ("agents", "chosen_action_value")
 ACTION_VALUE_KEY = ("agents", "action_value")
 
 

@@ -5,7 +5,8 @@ from __future__ import annotations
 from tensordict import TensorDictBase
 from tensordict.nn import TensorDictModuleBase
 
-from algos.base import ACTION_KEY, AlgoConfig, Algorithm
+from algos.base import AlgoConfig, Algorithm
+from algos.networks import ACTION_KEY
 
 
 class UniformRandomActor(TensorDictModuleBase):

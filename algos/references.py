@@ -37,8 +37,8 @@ from tensordict.nn import TensorDictModuleBase
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import InitTracker, TensorDictPrimer, Transform
 
-from algos.base import ACTION_KEY, AlgoConfig, Algorithm
-from algos.networks import OBS_KEY
+from algos.base import AlgoConfig, Algorithm
+from algos.networks import ACTION_KEY, OBS_KEY
 from algos.prior_clusters import ClusterPlan, cluster_plan
 from envs.dynamics import YAW_STEP, state_target_positions, wrap_angle
 from envs.realism import load_obstacles

@@ -236,7 +236,7 @@ def compose_scenario(
     from hydra import compose, initialize_config_dir
     from hydra.errors import HydraException
 
-    register_configs()
+    register_configs(ALGORITHMS)
     chosen = [f"algo={algo}", f"env={scenario}", "progress=false", *overrides]
     if n_uavs is not None:
         chosen.append(f"env.n_uavs={n_uavs}")

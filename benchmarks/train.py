@@ -30,11 +30,12 @@ from hydra.core.hydra_config import HydraConfig
 from hydra.types import RunMode
 from omegaconf import DictConfig, OmegaConf
 
+from algos.registry import ALGORITHMS
 from conf.checks import ConfigValueError, refuse
 from conf.schema import register_configs
 from envs.config import ConfigError
 
-register_configs()
+register_configs(ALGORITHMS)
 
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")

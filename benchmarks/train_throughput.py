@@ -115,7 +115,7 @@ CSV_COLUMNS = (
 
 def compose_config(*overrides: str):
     """The typed config exactly as the CLI (`benchmarks.train`) composes it."""
-    register_configs()
+    register_configs(ALGORITHMS)
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["progress=false", *overrides])
     return OmegaConf.to_object(cfg)

@@ -8,6 +8,7 @@ before anything runs, naming the key.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import ClassVar
@@ -15,7 +16,7 @@ from typing import ClassVar
 from hydra.core.config_store import ConfigStore
 from omegaconf import MISSING, DictConfig, OmegaConf
 
-from algos.base import AlgoConfig
+from conf.algo_base import AlgoConfig
 from conf.checks import (
     ConfigValueError,
     Rule,
@@ -181,14 +182,14 @@ def _check_folder_name(label: str, value: str) -> None:
         )
 
 
-def register_configs() -> None:
-    """Schemas for every group; one `<name>_schema` per registry entry, typed by its class."""
-    from algos.registry import ALGORITHMS
-
+def register_configs(algorithms: Mapping[str, type]) -> None:
+    """Schemas for every group; one `<name>_schema` per entry of `algorithms` (the registry,
+    `algos.registry.ALGORITHMS`, passed in by the entry points: conf/ imports nothing
+    above it), typed by its class's `config_class`."""
     store = ConfigStore.instance()
     store.store(name="train_schema", node=TrainConfig)
     store.store(group="env", name="env_schema", node=EnvConfig)
-    for name, algo in ALGORITHMS.items():
+    for name, algo in algorithms.items():
         store.store(group="algo", name=f"{name}_schema", node=algo.config_class(name=name))
     store.store(group="budget", name="budget_schema", node=BudgetConfig)
     store.store(group="logger", name="logger_schema", node=LoggerConfig)

@@ -9,10 +9,11 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
+from algos.registry import ALGORITHMS
 from conf.schema import register_configs
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
-register_configs()
+register_configs(ALGORITHMS)
 # Two xdist workers share two cores: more threads per worker only oversubscribes.
 torch.set_num_threads(1)
 

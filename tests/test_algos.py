@@ -77,7 +77,7 @@ def test_an_eighth_algorithm_is_one_class_away(monkeypatch):
     monkeypatch.setitem(registry.ALGORITHMS, "wide_dqn", WideDQN)
     from conf.schema import register_configs
 
-    register_configs()
+    register_configs(registry.ALGORITHMS)
     cfg = compose_config("algo=wide_dqn_schema", "algo.hidden_sizes=[128,128]")
     assert type(cfg.algo).__name__ == "FeedForwardConfig" and cfg.algo.hidden_sizes == [128, 128]
     assert paper_numbers.display_name("wide_dqn") == "Wide DQN"
