@@ -44,6 +44,8 @@ NUM_ENVS = (1, 16, 256, 1024, 4096)
 ENV_NUM_ENVS = 256  # the env-vs-n curve's batch
 ENV_N_UAVS = 10  # the env-vs-num_envs curve's swarm
 WARMUP_UPDATES = 3
+UPDATE_BUFFER_EPISODES = 64
+"""Replay capacity of an update point (>= every learner's batch_episodes, 32 at most)."""
 TAIL_POINTS = 3
 ENV_COLUMNS = (
     "curve",
@@ -54,7 +56,15 @@ ENV_COLUMNS = (
     "peak_mib",
     "growth_mib",
 )
-UPDATE_COLUMNS = ("algo", "n_uavs", "batch_episodes", "ms_per_update", "peak_mib", "growth_mib")
+UPDATE_COLUMNS = (
+    "algo",
+    "n_uavs",
+    "batch_episodes",
+    "ms_per_update",
+    "peak_mib",
+    "growth_mib",
+    "error",
+)
 EXPONENT_COLUMNS = ("curve", "cost", "against", "points", "exponent_all", "exponent_tail")
 
 
@@ -92,7 +102,13 @@ def update_point(algo_name: str, n_uavs: int, n_updates: int, seed: int) -> dict
     from benchmarks.train_throughput import compose_config
 
     baseline = _rss_mib()
-    cfg = compose_config(f"algo={algo_name}", "env=paper", f"env.n_uavs={n_uavs}", f"seed={seed}")
+    # The replay buffer holds just the episodes collected here: at the default 3000
+    # episodes its slots grow as n x obs_dim = n (4n + 3m), and at n = 100 one allocation
+    # is ~30 GB; the update's own cost is what this curve is for.
+    buffer = f"algo.buffer_episodes={UPDATE_BUFFER_EPISODES}"
+    cfg = compose_config(
+        f"algo={algo_name}", "env=paper", f"env.n_uavs={n_uavs}", f"seed={seed}", buffer
+    )
     cfg.validate()
     torch.manual_seed(seed)
     device = components.resolve_device(cfg.device)
@@ -103,7 +119,7 @@ def update_point(algo_name: str, n_uavs: int, n_updates: int, seed: int) -> dict
     buffer = components.make_replay_buffer(cfg, algo, device)
     loss_module, target_updater, optimizer = components.make_learner(cfg, algo, actor, device)
     frames = cfg.budget.num_envs * cfg.env.t_limit
-    batches = -(-cfg.algo.batch_episodes // cfg.budget.num_envs)  # enough whole episodes
+    batches = -(-UPDATE_BUFFER_EPISODES // cfg.budget.num_envs)  # fill it
     collector = components.make_collector(env, policy, frames, batches, device)
     exploration.eps.fill_(components.epsilon_at(0, cfg))
     for batch in collector:
@@ -171,6 +187,8 @@ def plot(env_rows: list[dict], update_rows: list[dict], path: Path) -> None:
     figure = Figure(figsize=(14, 4))
     FigureCanvasAgg(figure)
     axes = figure.subplots(1, 3)
+    env_rows = [r for r in env_rows if "error" not in r]
+    update_rows = [r for r in update_rows if "error" not in r]
     by_n = [r for r in env_rows if r["curve"] == "env_vs_n"]
     by_b = [r for r in env_rows if r["curve"] == "env_vs_num_envs"]
     axes[0].plot(
@@ -217,43 +235,31 @@ def sweep(args) -> tuple[list[dict], list[dict], list[dict]]:
     from algos.registry import LEARNERS
 
     algos = args.algos or list(LEARNERS)
-    jobs = [
-        ("env_vs_n", ["--point", "env", "--n", str(n), "--num-envs", str(args.env_num_envs)])
+    env = ["--point", "env", "--min-time", str(args.min_time)]
+    jobs = [  # (row identity, the point's arguments)
+        ({"curve": "env_vs_n", "n_uavs": n, "num_envs": args.env_num_envs}, env)
         for n in args.n_uavs
     ]
     jobs += [
-        ("env_vs_num_envs", ["--point", "env", "--n", str(args.env_n_uavs), "--num-envs", str(b)])
+        ({"curve": "env_vs_num_envs", "n_uavs": args.env_n_uavs, "num_envs": b}, env)
         for b in args.num_envs
     ]
-    jobs += [
-        (
-            "update",
-            ["--point", "update", "--algo", a, "--n", str(n), "--updates", str(args.updates)],
-        )
-        for a in algos
-        for n in args.n_uavs
-    ]
+    update = ["--point", "update", "--updates", str(args.updates)]
+    jobs += [({"algo": a, "n_uavs": n}, [*update, "--algo", a]) for a in algos for n in args.n_uavs]
     env_rows, update_rows = [], []
-    for curve, arguments in tqdm(jobs, desc="scale points", disable=not sys.stderr.isatty()):
-        point = run_point([*arguments, "--min-time", str(args.min_time)], args.threads)
-        (update_rows if curve == "update" else env_rows).append(
-            point if curve == "update" else {"curve": curve, **point}
-        )
+    for identity, arguments in tqdm(jobs, desc="scale points", disable=not sys.stderr.isatty()):
+        where = ["--n", str(identity["n_uavs"])]
+        where += ["--num-envs", str(identity["num_envs"])] if "num_envs" in identity else []
+        row = {**identity, **run_point([*arguments, *where], args.threads)}
+        (update_rows if "algo" in identity else env_rows).append(row)
+    measured = [r for r in env_rows if "error" not in r]
     exponents = [
-        fits([r for r in env_rows if r["curve"] == "env_vs_n"], "env_vs_n", cost, "n_uavs")
-        for cost in ("us_per_step", "growth_mib")
-    ]
-    exponents += [
-        fits(
-            [r for r in env_rows if r["curve"] == "env_vs_num_envs"],
-            "env_vs_num_envs",
-            cost,
-            "num_envs",
-        )
+        fits([r for r in measured if r["curve"] == curve], curve, cost, against)
+        for curve, against in (("env_vs_n", "n_uavs"), ("env_vs_num_envs", "num_envs"))
         for cost in ("us_per_step", "growth_mib")
     ]
     for algo in algos:
-        mine = [r for r in update_rows if r["algo"] == algo]
+        mine = [r for r in update_rows if r["algo"] == algo and "error" not in r]
         exponents += [
             fits(mine, f"update_{algo}", cost, "n_uavs") for cost in ("ms_per_update", "growth_mib")
         ]
@@ -319,7 +325,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"\n{title} ({args.threads} thread(s))")
         print(text_table.header(table))
         for row in rows:
-            print(text_table.row(table, row))
+            print(text_table.row(table, {c: row.get(c, "") for c in columns}))
     print(
         f"\n{len(env_rows) + len(update_rows)} points in {time.perf_counter() - started:.0f} s; written to {args.out}"
     )
