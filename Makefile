@@ -59,6 +59,12 @@ bench-scale: $(STAMP)
 bench-train: $(STAMP)
 	$(PY) -m benchmarks.train_throughput
 
+# Where a grid's cells run: LAUNCHER=joblib (JOBS cells at once on this machine, the
+# default), submitit_local (the Slurm code path, locally), slurm (conf/hydra/launcher/
+# slurm.yaml: one job per cell, seeds stacked inside; set its mem_gb from README "large").
+LAUNCHER ?= joblib
+LAUNCH = hydra/launcher=$(LAUNCHER) $(if $(filter joblib,$(LAUNCHER)),hydra.launcher.n_jobs=$(JOBS))
+
 # Every registry entry x scenarios x UAV counts as one Hydra multirun, each job training
 # all SEEDS side by side (one vmapped update), then one report over all scenarios and
 # exactly those seeds (a folder may hold more, e.g. the ablation grid's seeds 3-4).
@@ -66,7 +72,7 @@ bench-train: $(STAMP)
 reproduce: $(STAMP)
 	$(PY) -m benchmarks.train -m algo=$(ALGOS) env=$(SCENARIOS) env.n_uavs=$(UAVS) \
 	    seed=$(firstword $(subst $(comma),$(space),$(SEEDS))) 'seeds=[$(SEEDS)]' budget=$(BUDGET) out_dir=$(OUT) threads=1 progress=false \
-	    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS) $(ARGS)
+	    $(LAUNCH) $(ARGS)
 	$(PY) -m benchmarks.report $(OUT)/$(BUDGET) --seeds $(subst $(comma),$(space),$(SEEDS)) \
 	    $(if $(REPORT),--scenarios $(subst $(comma),$(space),$(SCENARIOS)) --out $(REPORT)) $(REPORT_ARGS)
 
@@ -77,12 +83,16 @@ reproduce: $(STAMP)
 GRID_SEEDS_search  := 0,1,2,3,4
 GRID_SEEDS_paper   := 0,1,2,3,4
 GRID_SEEDS_unknown := 0,1,2
+GRID_SEEDS_large   := 0,1,2
+# A grid at other swarm sizes than UAVS (3-5), reported at exactly those.
+GRID_UAVS_large    := 20,10
 # The report names the registry's entries, so variant cells in the same folder (below)
 # stay out of these reports.
 results-%:
-	@test -n "$(GRID_SEEDS_$*)" || { echo "usage: make results-<search|paper|unknown>"; exit 2; }
+	@test -n "$(GRID_SEEDS_$*)" || { echo "usage: make results-<search|paper|unknown|large>"; exit 2; }
 	$(MAKE) reproduce SCENARIOS=$* SEEDS=$(GRID_SEEDS_$*) OUT=results/grids REPORT=results/$* \
-	    REPORT_ARGS='--algos $(shell $(PY) -m algos all)'
+	    $(if $(GRID_UAVS_$*),UAVS=$(GRID_UAVS_$*)) \
+	    REPORT_ARGS='--algos $(shell $(PY) -m algos all)$(if $(GRID_UAVS_$*), --n-uavs $(subst $(comma),$(space),$(GRID_UAVS_$*)))'
 
 # `search` once more with the paper's Table 1 settings (`hparams=paper`), learners only:
 # each lands in <algo>@hparams=paper/ beside the tuned cell, and the report in
@@ -113,8 +123,7 @@ ABLATION_ANCHORS = $(eval ABLATION_ANCHORS := $(shell $(PY) -m algos non-learner
 ABLATION_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) podqn $(addprefix podqn@,$(ABLATION_OVERRIDES))
 ABLATION_TRAIN = $(PY) -m benchmarks.train -m env=$(SCENARIO) env.n_uavs=$(UAVS) \
     seed=$(firstword $(subst $(comma),$(space),$(ABLATION_SEEDS))) 'seeds=[$(ABLATION_SEEDS)]' \
-    budget=$(BUDGET) out_dir=results/grids threads=1 progress=false \
-    hydra/launcher=joblib hydra.launcher.n_jobs=$(JOBS)
+    budget=$(BUDGET) out_dir=results/grids threads=1 progress=false $(LAUNCH)
 ENV_PRESETS = $(basename $(notdir $(wildcard conf/env/*.yaml)))
 ablate: $(STAMP)
 	$(if $(and $(SCENARIO),$(wildcard conf/env/$(SCENARIO).yaml)),,$(error usage: make ablate SCENARIO=<$(subst $(space),|,$(ENV_PRESETS))>))

@@ -228,7 +228,8 @@ def test_make_ablate_trains_every_variant_and_reports_only_those_rows():
     train = [c for c in commands if "benchmarks.train" in c]
     for command in train:
         for part in ("-m ", "env=unknown", "env.n_uavs=5,4,3", "'seeds=[0,1,2,3,4]'",
-                     "budget=default", "out_dir=results/grids"):  # fmt: skip
+                     "budget=default", "out_dir=results/grids",
+                     "hydra/launcher=joblib hydra.launcher.n_jobs=2"):  # fmt: skip
             assert part in command, (part, command)
     variants = [c.split("algo=podqn", 1)[1].strip() for c in train if "algo=podqn " in c]
     assert variants == list(ablation_overrides())

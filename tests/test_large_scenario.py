@@ -3,16 +3,21 @@
 from __future__ import annotations
 
 import json
+import subprocess
+from pathlib import Path
 
 import pytest
 import torch
+from hydra import compose, initialize_config_dir
 
 import algos.trainer as trainer
-from algos import AlgoConfig, get_algorithm
+from algos import ALGORITHMS, AlgoConfig, get_algorithm
 from algos.prior_clusters import SEEK_RADIUS, cluster_plan, ring, single_linkage
 from envs import EnvConfig, UAVSearchEnv
 from envs.dynamics import pairwise_offsets
-from tests.conftest import compose_config
+from tests.conftest import CONF_DIR, compose_config
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def large_env_config(n_uavs: int | None = None) -> EnvConfig:
@@ -99,3 +104,38 @@ def test_prior_seek_and_oracle_use_the_clusters_of_the_targets_file(name):
     config = large_env_config()
     algo = get_algorithm(name)(AlgoConfig(name=name), UAVSearchEnv(num_envs=2, **vars(config)))
     assert len(algo.plan.members) == 3 and algo.plan.assignment.tolist()[:4] == [0, 1, 2, 0]
+
+
+# -- the large grid: make results-large, here or as a Slurm array ------------------------
+
+
+def results_large_dry_run(*arguments: str) -> list[str]:
+    """The commands `make results-large` would run (STAMP= : never touch the venv)."""
+    command = ["make", "--no-print-directory", "-n", "results-large", "STAMP=", *arguments]
+    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert run.returncode == 0, run.stderr
+    return [" ".join(line.split()) for line in run.stdout.replace("\\\n", " ").splitlines()]
+
+
+def test_make_results_large_runs_every_entry_at_10_and_20_uavs_as_a_slurm_array():
+    """One job per cell (the launcher's array), seeds stacked inside; joblib's n_jobs is
+    left out (the default launcher's line is checked by make ablate's dry run)."""
+    commands = results_large_dry_run("LAUNCHER=slurm")
+    train = next(c for c in commands if "benchmarks.train" in c)
+    for part in ("env=large", "env.n_uavs=20,10", "'seeds=[0,1,2]'", "hydra/launcher=slurm"):
+        assert part in train, (part, train)
+    assert "n_jobs" not in train
+    assert set(train.split("algo=", 1)[1].split()[0].split(",")) == set(ALGORITHMS)
+    report = next(c for c in commands if "benchmarks.report" in c)
+    assert "--n-uavs 20 10" in report and "--out results/large" in report
+
+
+@pytest.mark.parametrize("launcher", ["submitit_local", "slurm"])
+def test_a_large_cell_composes_with_the_cluster_launchers(launcher):
+    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+        cfg = compose(
+            "config",
+            overrides=[f"hydra/launcher={launcher}", "env=large", "env.n_uavs=20", "algo=podqn"],
+            return_hydra_config=True,
+        )
+    assert cfg.env.name == "large" and "submitit" in cfg.hydra.launcher._target_.lower()
