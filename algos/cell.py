@@ -18,7 +18,6 @@ from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
 from algos.components import (
-    ABSOLUTE_SEED_OFFSET,
     EVAL_SEED_OFFSET,
     DivergenceError,
     buffer_restore,
@@ -41,14 +40,12 @@ from algos.preemption import PreemptionGuard
 from algos.registry import get_algorithm
 from algos.run_folder import (
     EVAL_COLUMNS,
-    METRICS,
     TRAIN_COLUMNS,
     RunFolder,
     atomic_write_text,
-    machine,
-    versions,
     write_csv,
 )
+from algos.run_summary import absolute_metric, make_summary
 from algos.training_log import make_logger
 from conf.resources import check_memory
 from conf.run_identity import INPUTS_KEY, fingerprint, input_digests
@@ -200,7 +197,7 @@ class Cell:
         # Restore the generators after building everything: construction may draw from them.
         if checkpoint is not None:
             torch.set_rng_state(checkpoint["rng"]["torch"])
-            self.base_env._generator.set_state(checkpoint["rng"]["env"])
+            self.base_env.set_rng_state(checkpoint["rng"]["env"])
         self.batches = iter(self.collector) if self.remaining > 0 else iter(())
         self.checkpoint_every = budget.checkpoint_every or budget.eval_every
         self.next_checkpoint = self.state["frames"] + self.checkpoint_every
@@ -323,7 +320,7 @@ class Cell:
                 "buffer": buffer_snapshot(self.buffer),
                 "rng": {
                     "torch": torch.get_rng_state(),
-                    "env": self.base_env._generator.get_state(),
+                    "env": self.base_env.get_rng_state(),
                 },
             }
         )
@@ -349,7 +346,7 @@ class Cell:
                     self.actor, self.eval_env, self.eval_seed, cfg.env.t_limit, label
                 )
                 self.logger.log_video(frames, step=self.state["frames"])
-            absolute = self._absolute_metric()
+            absolute = absolute_metric(self)
         summary = make_summary(self.cfg, self.state, self.device, self.fingerprint)
         if absolute is not None:
             summary["absolute"] = absolute
@@ -359,30 +356,6 @@ class Cell:
         self.logger.finish()
         self.release()
         return summary
-
-    def _absolute_metric(self) -> dict[str, Any] | None:
-        """The best policy (a learner's weights at its best evaluation, as `best_policy.pt`
-        holds them; a non-learner's only policy) on `budget.absolute_episodes` fresh
-        greedy episodes (Gorsane et al.'s absolute metric); None when that is 0."""
-        cfg, episodes = self.cfg, self.cfg.budget.absolute_episodes
-        if episodes == 0:
-            return None
-        seed = cfg.seed + ABSOLUTE_SEED_OFFSET
-        env = with_transforms(
-            make_env(cfg, episodes, seed, self.device), self.algo, cfg.compile_env
-        )
-        best = self.run.load_best_policy() if self.algo.learns else None
-        final = self.loss_module.state_dict() if best is not None else None
-        if best is not None:
-            final = {key: value.clone() for key, value in final.items()}
-            self.loss_module.load_state_dict(best["loss"])
-        try:
-            metrics = evaluate(self.actor, env, seed, cfg.env.t_limit)
-        finally:
-            if final is not None:
-                self.loss_module.load_state_dict(final)
-        policy_frames = best["frames"] if best is not None else self.state["frames"]
-        return {"episodes": episodes, "policy_frames": policy_frames, **metrics}
 
     def fail(self, error: Exception) -> DivergenceError:
         """Mark the run failed (summary.json status "failed", with the reason); return the
@@ -396,29 +369,3 @@ class Cell:
         self.close()
         self.release()
         return DivergenceError(f"run {self.run.path} diverged: {reason}")
-
-
-def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> dict[str, Any]:
-    rows = state["eval_rows"]
-    final = {k: rows[-1][k] for k in METRICS}
-    best_row = max(rows, key=lambda r: (r["targets_found"], r["episode_reward"]))
-    return {
-        "status": "finished",
-        "fingerprint": cell_fingerprint,
-        "scenario": cfg.env.name,
-        "algo": cfg.algo.name,
-        "n_uavs": cfg.env.n_uavs,
-        "seed": cfg.seed,
-        "budget": cfg.budget.name,
-        "frames": state["frames"],
-        "evaluations": len(rows),
-        "batches": len(state["train_rows"]),
-        "episodes": state["episodes"],
-        "updates": state["updates"],
-        "wall_time_s": round(state["wall_time_s"], 3),
-        "device": str(device),
-        "final": final,
-        "best": {k: best_row[k] for k in METRICS},
-        "versions": versions(),
-        "machine": machine(device),
-    }

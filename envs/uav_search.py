@@ -169,6 +169,15 @@ class UAVSearchEnv(EnvBase):
         self._seed = int(seed)  # kept so that `to` can reseed a generator on a new device
         self._generator.manual_seed(self._seed)
 
+    def get_rng_state(self) -> torch.Tensor:
+        """The state of the env's own generator (spawns, targets, walks, realism draws), as
+        `torch.Generator.get_state` gives it: what a checkpoint saves for an exact resume."""
+        return self._generator.get_state()
+
+    def set_rng_state(self, state: torch.Tensor) -> None:
+        """Restore a state from `get_rng_state`: the env draws on exactly as it would have."""
+        self._generator.set_state(state)
+
     def to(self, device: str | torch.device) -> UAVSearchEnv:
         """Move everything (specs, world, listed targets, masks, generator) to `device`.
 

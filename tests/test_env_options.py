@@ -74,6 +74,18 @@ def test_constructor_seed_equals_set_seed_then_reset(name):
         assert torch.equal(fresh.world[key], value), key
 
 
+@pytest.mark.parametrize("name", list(CONFIGS))
+def test_a_saved_rng_state_replays_the_draws_that_followed_it(name):
+    """get_rng_state / set_rng_state: what a checkpoint saves and a resume restores."""
+    env = UAVSearchEnv(seed=9, num_envs=3, t_limit=15, **CONFIGS[name])
+    trajectory(env, steps=4)  # any history
+    saved = env.get_rng_state()
+    after = trajectory(env)
+    trajectory(env, steps=6)  # draws on past it
+    env.set_rng_state(saved)
+    assert_same(after, trajectory(env))
+
+
 def test_construction_still_fails_when_the_spawn_cannot_fit(tmp_path):
     # 9 UAVs more than rho0 apart do not fit on 6 x 6: only rejection sampling can tell, and
     # it now runs on the throwaway generator, still at construction.
