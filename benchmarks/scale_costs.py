@@ -187,33 +187,21 @@ def plot(env_rows: list[dict], update_rows: list[dict], path: Path) -> None:
     figure = Figure(figsize=(14, 4))
     FigureCanvasAgg(figure)
     axes = figure.subplots(1, 3)
-    env_rows = [r for r in env_rows if "error" not in r]
-    update_rows = [r for r in update_rows if "error" not in r]
+    env_rows = [r for r in env_rows if not r.get("error")]
+    update_rows = [r for r in update_rows if not r.get("error")]
     by_n = [r for r in env_rows if r["curve"] == "env_vs_n"]
     by_b = [r for r in env_rows if r["curve"] == "env_vs_num_envs"]
-    axes[0].plot(
-        [r["n_uavs"] for r in by_n], [r["us_per_step"] for r in by_n], "o-", label="step time (us)"
+    panels = (  # (axis, rows, x key, speed key and its label, title)
+        (axes[0], by_n, "n_uavs", "us_per_step", "step time (us)", "UAVs"),
+        (axes[1], by_b, "num_envs", "env_steps_per_s", "env-steps/s", "num_envs"),
     )
-    axes[0].plot(
-        [r["n_uavs"] for r in by_n],
-        [r["growth_mib"] for r in by_n],
-        "s--",
-        label="memory growth (MiB)",
-    )
-    axes[0].set(title=f"env, num_envs={by_n[0]['num_envs'] if by_n else '?'}", xlabel="UAVs")
-    axes[1].plot(
-        [r["num_envs"] for r in by_b],
-        [r["env_steps_per_s"] for r in by_b],
-        "o-",
-        label="env-steps/s",
-    )
-    axes[1].plot(
-        [r["num_envs"] for r in by_b],
-        [r["growth_mib"] for r in by_b],
-        "s--",
-        label="memory growth (MiB)",
-    )
-    axes[1].set(title=f"env, {by_b[0]['n_uavs'] if by_b else '?'} UAVs", xlabel="num_envs")
+    for ax, rows, x, speed, label, xlabel in panels:
+        xs = [r[x] for r in rows]
+        ax.plot(xs, [r[speed] for r in rows], "o-", label=label)
+        ax.plot(xs, [r["growth_mib"] for r in rows], "s--", label="memory growth (MiB)")
+        ax.set(xlabel=xlabel)
+    axes[0].set(title=f"env, num_envs={by_n[0]['num_envs'] if by_n else '?'}")
+    axes[1].set(title=f"env, {by_b[0]['n_uavs'] if by_b else '?'} UAVs")
     for algo in dict.fromkeys(r["algo"] for r in update_rows):
         mine = [r for r in update_rows if r["algo"] == algo]
         axes[2].plot(
@@ -252,14 +240,14 @@ def sweep(args) -> tuple[list[dict], list[dict], list[dict]]:
         where += ["--num-envs", str(identity["num_envs"])] if "num_envs" in identity else []
         row = {**identity, **run_point([*arguments, *where], args.threads)}
         (update_rows if "algo" in identity else env_rows).append(row)
-    measured = [r for r in env_rows if "error" not in r]
+    measured = [r for r in env_rows if not r.get("error")]
     exponents = [
         fits([r for r in measured if r["curve"] == curve], curve, cost, against)
         for curve, against in (("env_vs_n", "n_uavs"), ("env_vs_num_envs", "num_envs"))
         for cost in ("us_per_step", "growth_mib")
     ]
     for algo in algos:
-        mine = [r for r in update_rows if r["algo"] == algo and "error" not in r]
+        mine = [r for r in update_rows if r["algo"] == algo and not r.get("error")]
         exponents += [
             fits(mine, f"update_{algo}", cost, "n_uavs") for cost in ("ms_per_update", "growth_mib")
         ]
