@@ -18,6 +18,7 @@ from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
 from algos.components import (
+    ABSOLUTE_SEED_OFFSET,
     EVAL_SEED_OFFSET,
     DivergenceError,
     buffer_restore,
@@ -45,7 +46,7 @@ from algos.run_folder import (
     atomic_write_text,
     write_csv,
 )
-from algos.run_summary import absolute_metric, make_summary
+from algos.run_summary import make_summary
 from algos.training_log import make_logger
 from conf.resources import check_memory
 from conf.run_identity import INPUTS_KEY, fingerprint, input_digests
@@ -346,7 +347,7 @@ class Cell:
                     self.actor, self.eval_env, self.eval_seed, cfg.env.t_limit, label
                 )
                 self.logger.log_video(frames, step=self.state["frames"])
-            absolute = absolute_metric(self)
+            absolute = self._absolute_metric()
         summary = make_summary(self.cfg, self.state, self.device, self.fingerprint)
         if absolute is not None:
             summary["absolute"] = absolute
@@ -356,6 +357,30 @@ class Cell:
         self.logger.finish()
         self.release()
         return summary
+
+    def _absolute_metric(self) -> dict[str, Any] | None:
+        """The best policy (a learner's weights at its best evaluation, as `best_policy.pt`
+        holds them; a non-learner's only policy) on `budget.absolute_episodes` fresh
+        greedy episodes (Gorsane et al.'s absolute metric); None when that is 0."""
+        cfg, episodes = self.cfg, self.cfg.budget.absolute_episodes
+        if episodes == 0:
+            return None
+        seed = cfg.seed + ABSOLUTE_SEED_OFFSET
+        env = with_transforms(
+            make_env(cfg, episodes, seed, self.device), self.algo, cfg.compile_env
+        )
+        best = self.run.load_best_policy() if self.algo.learns else None
+        final = self.loss_module.state_dict() if best is not None else None
+        if best is not None:
+            final = {key: value.clone() for key, value in final.items()}
+            self.loss_module.load_state_dict(best["loss"])
+        try:
+            metrics = evaluate(self.actor, env, seed, cfg.env.t_limit)
+        finally:
+            if final is not None:
+                self.loss_module.load_state_dict(final)
+        policy_frames = best["frames"] if best is not None else self.state["frames"]
+        return {"episodes": episodes, "policy_frames": policy_frames, **metrics}
 
     def fail(self, error: Exception) -> DivergenceError:
         """Mark the run failed (summary.json status "failed", with the reason); return the

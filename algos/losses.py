@@ -17,7 +17,7 @@ unchanged), the mixers, recurrent mode, the distance functions.
 from __future__ import annotations
 
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import torch
 from tensordict import TensorDict, TensorDictBase, TensorDictParams
@@ -29,8 +29,16 @@ from torchrl.objectives.utils import distance_loss
 
 from algos.networks import ACTION_KEY, ACTION_VALUE_KEY, CHOSEN_VALUE_KEY, OBS_KEY
 
-if TYPE_CHECKING:  # annotations only: algos.base builds these losses (make_loss)
-    from algos.base import Algorithm
+
+class TDAlgorithm(Protocol):
+    """What these losses read of an algorithm (`algos.base.Algorithm` has it): declared
+    here, so that this module needs nothing from algos.base, which builds the losses."""
+
+    recurrent: bool
+    double_dqn: bool
+    team_reward: bool
+    uses_state: bool
+
 
 MASK_KEY = ("collector", "mask")
 TEAM_VALUE_KEY = "chosen_action_value"
@@ -169,7 +177,7 @@ Batch = dict[str, torch.Tensor]
 DISTANCES = {"l2": F.mse_loss, "smooth_l1": F.smooth_l1_loss, "l1": F.l1_loss}
 
 
-def batch_tensors(td: TensorDictBase, algo: Algorithm) -> Batch:
+def batch_tensors(td: TensorDictBase, algo: TDAlgorithm) -> Batch:
     """The plain tensors a TD update reads, from a replay TensorDict (a sample or storage)."""
     out = {
         "obs": td.get(OBS_KEY),
@@ -188,7 +196,7 @@ def batch_tensors(td: TensorDictBase, algo: Algorithm) -> Batch:
 
 def plain_td_loss(
     batch: Batch,
-    algo: Algorithm,
+    algo: TDAlgorithm,
     config,
     q_online: Callable[[torch.Tensor], torch.Tensor],
     q_target: Callable[[torch.Tensor], torch.Tensor],
