@@ -84,12 +84,15 @@ GRID_SEEDS_search  := 0,1,2,3,4
 GRID_SEEDS_paper   := 0,1,2,3,4
 GRID_SEEDS_unknown := 0,1,2
 GRID_SEEDS_large   := 0,1,2
+# SPEC §8.5's realism grids (issue 24): every registry entry x 3/4/5 UAVs x 3 seeds.
+GRID_SEEDS_comms   := 0,1,2
+GRID_SEEDS_noisy   := 0,1,2
 # A grid at other swarm sizes than UAVS (3-5), reported at exactly those.
 GRID_UAVS_large    := 20,10
 # The report names the registry's entries, so variant cells in the same folder (below)
 # stay out of these reports.
 results-%:
-	@test -n "$(GRID_SEEDS_$*)" || { echo "usage: make results-<search|paper|unknown|large>"; exit 2; }
+	@test -n "$(GRID_SEEDS_$*)" || { echo "usage: make results-<search|paper|unknown|large|comms|noisy>"; exit 2; }
 	$(MAKE) reproduce SCENARIOS=$* SEEDS=$(GRID_SEEDS_$*) OUT=results/grids REPORT=results/$* \
 	    $(if $(GRID_UAVS_$*),UAVS=$(GRID_UAVS_$*)) \
 	    REPORT_ARGS='--algos $(shell $(PY) -m algos all)$(if $(GRID_UAVS_$*), --n-uavs $(subst $(comma),$(space),$(GRID_UAVS_$*)))'
