@@ -1,25 +1,29 @@
 """The algorithm interface: one network hook, TorchRL pieces for everything else.
 
 An algorithm says which network maps observations to per-UAV action values
-(`make_network`) and, where it differs from independent per-UAV DQN, which loss trains
-it (`make_loss`). The training loop (`algos.trainer`) does the rest identically for
+(`make_network`) and, where it differs from independent per-UAV DQN, how the TD target
+values the next observation (`bootstrap_value`, the target rule) and which mixer turns
+the UAVs' values into the team's (`make_mixer`). The TD loss (`algos.losses`), the update
+(`algos.stacked`) and the training loop (`algos.trainer`) do the rest identically for
 every algorithm, so comparisons differ only where the algorithms do.
 """
 
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import ClassVar
 
-from tensordict import TensorDictBase
-from tensordict.nn import TensorDictModuleBase, TensorDictSequential
+import torch
+from tensordict.nn import TensorDictModule, TensorDictModuleBase, TensorDictSequential
+from torch import nn
 from torchrl.data import Composite, Unbounded
 from torchrl.envs import EnvBase, InitTracker, TensorDictPrimer, Transform
 from torchrl.modules import EGreedyModule, QValueModule
-from torchrl.objectives import HardUpdate, LossModule, SoftUpdate
+from torchrl.objectives import HardUpdate, SoftUpdate
 
-from algos.losses import RecurrentTDLoss, ScaledDQNLoss
+from algos.losses import TEAM_VALUE_KEY, TDParams
 from algos.networks import ACTION_KEY, ACTION_VALUE_KEY, CHOSEN_VALUE_KEY, HIDDEN_KEY, OBS_KEY
 from conf.algo_base import AlgoConfig  # re-exported: every algorithm config's root
 from conf.checks import (
@@ -104,7 +108,8 @@ class RecurrentConfig(LearnerConfig):
 
 
 class Algorithm(ABC):
-    """Base class; subclasses implement `make_network` and may override `make_loss`."""
+    """Base class; subclasses implement `make_network` and may override `bootstrap_value`
+    (the TD target rule) and `make_mixer` (a team value)."""
 
     name: ClassVar[str]
     """Registry key: the `algo=` choice, the run-folder name, the table column id."""
@@ -127,7 +132,8 @@ class Algorithm(ABC):
     """Learns from the team reward (mixers) rather than each UAV's own reward."""
     learns: ClassVar[bool] = True
     double_dqn: ClassVar[bool] = False
-    """Bootstrap with the online argmax evaluated by the target net (Eq. 12)."""
+    """Bootstrap with the online argmax evaluated by the target net (Eq. 12): what the
+    default `bootstrap_value` reads."""
     uses_state: ClassVar[bool] = False
     """Its loss reads the global "state" (QMIX's mixer); agents never do."""
 
@@ -171,40 +177,34 @@ class Algorithm(ABC):
             action_key=ACTION_KEY,
         )
 
-    def make_loss(self, actor: TensorDictSequential) -> LossModule:
-        """Independent per-UAV TD loss with the UAV's own reward (DQN family, PODQN).
+    def bootstrap_value(
+        self, q_next_target: torch.Tensor, q_next_online: Callable[[], torch.Tensor]
+    ) -> torch.Tensor:
+        """The target rule: each UAV's value of o_{t+1} `[*, n, 1]`, from the target net's
+        Q `[*, n, A]` there and (called only if needed) the online net's.
 
-        Recurrent agents get `RecurrentTDLoss`: DQNLoss would bootstrap from a zeroed
-        hidden state (algos/losses.py says why).
+        Eq. 12's double DQN (the online argmax, valued by the target net) when
+        `double_dqn`, else the target net's max. Override it for another TD target.
         """
-        if self.recurrent:
-            return RecurrentTDLoss(
-                actor,
-                gamma=self.config.gamma,
-                double_dqn=self.double_dqn,
-                loss_function=self.config.loss_function,
-                reward_scale=self.config.reward_scale,
-            )
-        loss = ScaledDQNLoss(
-            actor,
-            reward_scale=self.config.reward_scale,
-            delay_value=True,
-            double_dqn=self.double_dqn,
-            loss_function=self.config.loss_function,
-            action_space="categorical",
-        )
-        loss.set_keys(
-            action=ACTION_KEY,
-            action_value=ACTION_VALUE_KEY,
-            value=CHOSEN_VALUE_KEY,
-            reward=("agents", "reward"),
-            done=("agents", "done"),
-            terminated=("agents", "terminated"),
-        )
-        loss.make_value_estimator(gamma=self.config.gamma)
-        return loss
+        if self.double_dqn:
+            return q_next_target.gather(-1, q_next_online().argmax(-1, keepdim=True))
+        return q_next_target.max(-1, keepdim=True).values
 
-    def make_target_updater(self, loss: LossModule) -> SoftUpdate | HardUpdate:
+    def make_mixer(self) -> nn.Module | None:
+        """The mixer of per-UAV chosen values into a team value (VDN, QMIX), called as
+        `mixer(values)` or, with `uses_state`, `mixer(values, state)`; None: each UAV
+        learns from its own reward."""
+        return None
+
+    def make_loss(self, actor: TensorDictSequential) -> TDParams:
+        """The learner's parameters (and target copies) with its TD loss (algos.losses)."""
+        mixer = self.make_mixer()
+        if mixer is not None:
+            in_keys = [CHOSEN_VALUE_KEY, *(["state"] if self.uses_state else [])]
+            mixer = TensorDictModule(mixer, in_keys=in_keys, out_keys=[TEAM_VALUE_KEY])
+        return TDParams(actor, self, self.config, mixer)
+
+    def make_target_updater(self, loss: TDParams) -> SoftUpdate | HardUpdate:
         if self.config.target_update == "soft":
             return SoftUpdate(loss, tau=self.config.tau)
         return HardUpdate(loss, value_network_update_interval=self.config.hard_update_interval)
@@ -232,13 +232,3 @@ class Algorithm(ABC):
         if self.uses_state:
             keys += ["state", ("next", "state")]
         return keys
-
-    def prepare_batch(self, batch: TensorDictBase) -> TensorDictBase:
-        """DQNLoss with per-agent rewards needs the done flags at the agents' shape [*, n, 1]."""
-        if self.team_reward or self.recurrent:
-            return batch
-        lead = batch.shape
-        for key in ("done", "terminated"):
-            flag = batch.get(("next", key))
-            batch.set(("next", "agents", key), flag.unsqueeze(-2).expand(*lead, self.n_agents, 1))
-        return batch

@@ -1,7 +1,7 @@
 """One benchmark cell's run (algorithm, scenario, UAV count, seed): its run folder,
 components, counters, evaluations and checkpoints, on its own random stream.
 
-`algos.trainer` drives cells: `train` one, `train_seeds` several side by side.
+`algos.trainer` drives cells, one or several side by side.
 """
 
 from __future__ import annotations
@@ -32,7 +32,6 @@ from algos.components import (
     replay_episodes,
     resolve_device,
     sample_batch,
-    update,
     with_transforms,
 )
 from algos.evaluation import evaluate, evaluation_video
@@ -231,19 +230,8 @@ class Cell:
         self.state["update_credit"] -= due
         return due
 
-    def update(self) -> float:
-        """One gradient update of this cell alone (`train`); its loss."""
-        with self.rng():
-            try:
-                loss = update(self.algo, self.buffer, self.loss_module, self.optimizer, self.cfg)
-            except DivergenceError as error:
-                raise self.fail(error) from error
-            self.target_updater.step()
-        self.state["updates"] += 1
-        return loss
-
     def sample(self) -> Batch:
-        """One batch from this cell's buffer, as plain tensors (`train_seeds`)."""
+        """One batch from this cell's buffer, as plain tensors (for `algos.stacked`)."""
         with self.rng():
             return batch_tensors(sample_batch(self.algo, self.buffer, self.cfg), self.algo)
 

@@ -1,7 +1,7 @@
 """The pieces every training run is built from, each in its own short function.
 
 components (env, policy, replay buffer) -> collector -> loss, target updater, optimizer
--> one gradient update. `algos.trainer` assembles them into a run; the benchmarks build
+-> one gradient update (`algos.stacked`). `algos.trainer` assembles them into a run; the benchmarks build
 them the same way, so what they time is what training runs.
 """
 
@@ -24,6 +24,8 @@ from torchrl.data import (
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 
 from algos.base import Algorithm, LearnerConfig
+from algos.losses import batch_tensors
+from algos.stacked import StackedUpdate
 from envs import UAVSearchEnv
 
 EVAL_SEED_OFFSET = 1_000_003  # eval env seed = seed + offset: never the training stream
@@ -160,21 +162,12 @@ def sample_batch(algo: Algorithm, buffer, cfg) -> TensorDictBase:
     batch = buffer.sample()
     if algo.recurrent and batch.ndim == 1:  # full slices come back flat: [32 * T]
         batch = batch.reshape(cfg.algo.batch_episodes, -1)
-    return algo.prepare_batch(batch)
+    return batch
 
 
-def update(algo: Algorithm, buffer, loss_module, optimizer, cfg) -> float:
-    """One gradient step on a batch of 32 episodes' worth of data."""
-    batch = sample_batch(algo, buffer, cfg)
-    loss = loss_module(batch)["loss"]
-    optimizer.zero_grad(set_to_none=True)
-    loss.backward()
-    norm = torch.nn.utils.clip_grad_norm_(loss_module.parameters(), cfg.algo.grad_clip)
-    # Checked before the step, so the parameters (and checkpoints) stay finite; a
-    # non-finite Q at a real step makes the loss non-finite too. One host transfer for
-    # both values: on a GPU each .item() / bool() waits for the device.
-    loss_value, norm_value = torch.stack([loss.detach(), norm.to(loss.dtype)]).tolist()
-    if not (math.isfinite(loss_value) and math.isfinite(norm_value)):
-        raise DivergenceError(f"non-finite loss {loss_value} / gradient norm {norm_value}")
-    optimizer.step()
-    return loss_value
+def update(algo: Algorithm, buffer, stack: StackedUpdate, cfg) -> float:
+    """One seed's gradient step (`stack` over S = 1 seed: loss, backward, clip, Adam,
+    target rule) on a batch of 32 episodes' worth of data from `buffer`; its loss. The
+    training loop does the same per update, with each seed's batch."""
+    batch = batch_tensors(sample_batch(algo, buffer, cfg), algo)
+    return stack.step({key: value.unsqueeze(0) for key, value in batch.items()})[0]

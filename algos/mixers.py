@@ -10,14 +10,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import ClassVar
 
-from tensordict.nn import TensorDictModule
 from torch import nn
 from torchrl.modules import QMixer, VDNMixer
-from torchrl.objectives import LossModule
 
 from algos.base import Algorithm, RecurrentConfig
-from algos.losses import TEAM_VALUE_KEY, RecurrentTDLoss
-from algos.networks import CHOSEN_VALUE_KEY, recurrent_qnet
+from algos.networks import recurrent_qnet
 from conf.checks import Rule, positive_int
 
 
@@ -44,22 +41,6 @@ class _MixedRecurrent(Algorithm):
 
     def make_mixer(self) -> nn.Module:
         raise NotImplementedError
-
-    def mixer_in_keys(self) -> list:
-        return [CHOSEN_VALUE_KEY]
-
-    def make_loss(self, actor) -> LossModule:
-        """The team TD loss through the mixer (not QMixerLoss: algos/losses.py says why)."""
-        mixer = TensorDictModule(
-            self.make_mixer(), in_keys=self.mixer_in_keys(), out_keys=[TEAM_VALUE_KEY]
-        )
-        return RecurrentTDLoss(
-            actor,
-            mixer,
-            gamma=self.config.gamma,
-            loss_function=self.config.loss_function,
-            reward_scale=self.config.reward_scale,
-        )
 
 
 class VDN(_MixedRecurrent):
@@ -89,6 +70,3 @@ class QMIX(_MixedRecurrent):
             n_agents=self.n_agents,
             device="cpu",
         )
-
-    def mixer_in_keys(self):
-        return [CHOSEN_VALUE_KEY, "state"]

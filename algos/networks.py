@@ -47,7 +47,7 @@ class Conv1dFeatures(nn.Module):
         self.out_features = self.output_width(obs_dim, kernel_1, stride_1)
         self.as_matmul = False
         """Compute both convolutions as matmuls over unfolded windows (the same values to
-        float tolerance): `algos.stacked` sets it, because under torch.vmap a convolution
+        float tolerance): `algos.losses.QFunction` sets it when vmapped, because under torch.vmap a convolution
         with per-seed weights becomes a slow grouped convolution, a matmul a batched one."""
 
     @staticmethod
@@ -183,9 +183,32 @@ def dueling_mlp_qnet(obs_dim: int, n_actions: int, hidden: list[int]) -> TensorD
     return TensorDictModule(net, in_keys=[OBS_KEY], out_keys=[ACTION_VALUE_KEY])
 
 
-def recurrent_qnet(pre: nn.Module, embed_dim: int, hidden: int, post: nn.Module):
+class RecurrentQNet(TensorDictSequential):
+    """obs -> pre -> shared GRU -> post -> action values (`recurrent_qnet` builds it).
+
+    Names its three parts, so code that runs them on plain tensors (the TD update in
+    `algos.losses`, the plain-PyTorch reference) never unpacks the sequence by position.
+    """
+
+    @property
+    def pre(self) -> nn.Module:
+        """Observation `[*, obs_dim]` -> GRU input `[*, embed_dim]`."""
+        return self.module[0].module
+
+    @property
+    def gru(self) -> nn.GRU:
+        """The `nn.GRU` inside the shared GRUModule (its weights: the recurrent update's)."""
+        return self.module[1].gru.gru
+
+    @property
+    def post(self) -> nn.Module:
+        """GRU output `[*, hidden]` -> action values `[*, n_actions]`."""
+        return self.module[2].module
+
+
+def recurrent_qnet(pre: nn.Module, embed_dim: int, hidden: int, post: nn.Module) -> RecurrentQNet:
     """obs -> pre -> shared GRU -> post -> action values, as one TensorDictSequential."""
-    return TensorDictSequential(
+    return RecurrentQNet(
         TensorDictModule(pre, in_keys=[OBS_KEY], out_keys=[EMBEDDING_KEY]),
         MultiAgentGRU(embed_dim, hidden),
         TensorDictModule(post, in_keys=[MEMORY_KEY], out_keys=[ACTION_VALUE_KEY]),

@@ -35,7 +35,6 @@ import pickle
 import platform
 import re
 import socket
-import tempfile
 import zipfile
 from importlib import metadata
 from pathlib import Path
@@ -44,14 +43,19 @@ from typing import Any
 import torch
 from omegaconf import OmegaConf
 
+from conf import run_format  # writes go through run_format.atomic_write_bytes (one place)
+
+# The format shared with benchmarl_task, re-exported: the trainer's and the report's one
+# import for run-folder things.
+from conf.run_format import EVAL_COLUMNS as EVAL_COLUMNS
+from conf.run_format import METRICS as METRICS
+from conf.run_format import TRAIN_COLUMNS as TRAIN_COLUMNS
+from conf.run_format import atomic_write_bytes as atomic_write_bytes
+from conf.run_format import atomic_write_text as atomic_write_text
+from conf.run_format import write_csv as write_csv
 from conf.run_identity import ABSENT, claim_folder
 from conf.run_identity import RunConfigMismatch as RunConfigMismatch  # raised by claim()
-from envs.uav_search import EPISODE_METRICS
 
-METRICS = EPISODE_METRICS
-"""What every evaluation records: the env's own episode statistics (declared once there)."""
-EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
-TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
 LAST_EVALS = 5
 """A run's score (SPEC §7): the mean targets found over its last this-many evaluations."""
 
@@ -66,33 +70,6 @@ class CorruptRunFolder(ValueError):
 
 class RunFolderBusy(RuntimeError):
     """Another process is training this run folder right now."""
-
-
-def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    atomic_write_bytes(path, text.encode())
-
-
-def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(path, buffer.getvalue())
 
 
 def versions() -> dict[str, str]:
@@ -292,13 +269,13 @@ class RunFolder:
     def save_checkpoint(self, state: dict[str, Any]) -> None:
         buffer = io.BytesIO()
         torch.save(state, buffer)
-        atomic_write_bytes(self.checkpoint, buffer.getvalue())
+        run_format.atomic_write_bytes(self.checkpoint, buffer.getvalue())
 
     def save_best_policy(self, state: dict[str, Any]) -> None:
         """The loss module's weights at the best evaluation so far (learners only)."""
         buffer = io.BytesIO()
         torch.save(state, buffer)
-        atomic_write_bytes(self.best_policy, buffer.getvalue())
+        run_format.atomic_write_bytes(self.best_policy, buffer.getvalue())
 
     def load_best_policy(self) -> dict[str, Any] | None:
         """best_policy.pt ({"frames", "loss"}), or None if the run has none."""

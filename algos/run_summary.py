@@ -9,15 +9,15 @@ from __future__ import annotations
 
 from typing import Any
 
-from algos.run_folder import METRICS, machine, versions
+from algos.run_folder import machine, versions
+from conf.run_format import summary_metrics
 
 
 def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> dict[str, Any]:
     """summary.json of a run from its config and counters: the finished marker, its final
     and best evaluation, what ran it where."""
     rows = state["eval_rows"]
-    final = {k: rows[-1][k] for k in METRICS}
-    best_row = max(rows, key=lambda r: (r["targets_found"], r["episode_reward"]))
+    final, best = summary_metrics(rows)
     return {
         "status": "finished",
         "fingerprint": cell_fingerprint,
@@ -34,7 +34,7 @@ def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> d
         "wall_time_s": round(state["wall_time_s"], 3),
         "device": str(device),
         "final": final,
-        "best": {k: best_row[k] for k in METRICS},
+        "best": best,
         "versions": versions(),
         "machine": machine(device),
     }

@@ -1,43 +1,38 @@
-"""S seeds' gradient updates as one: parameters stacked on a leading seed dim, the TD
-loss vmapped over it (SPEC §7 "seeds side by side", issue 9).
+"""The one gradient update of every learner: S >= 1 seeds of one algorithm and config,
+parameters stacked on a leading seed dim (SPEC §7 "seeds side by side", issue 9).
 
-Each seed keeps its own loss module, optimizer and target updater (`algos.trainer`
-builds them exactly as a single run does); `StackedUpdate` copies their parameters,
-target parameters and Adam state into stacked tensors, trains those, and `export`s
-seed s's slice back, so checkpoints, evaluation and collection are a single run's.
+Every run trains here, one seed (S = 1) or many. Each seed keeps its own parameter
+holder, optimizer and target updater (`algos.components.make_learner` builds them);
+`StackedUpdate` copies their parameters, target parameters and Adam state into stacked
+tensors, trains those, and `export`s seed s's slice back, so checkpoints, evaluation and
+collection are a single run's.
 
-Why the loss is written here rather than vmapping TorchRL's: `DQNLoss` and
-`RecurrentTDLoss` swap their own `TensorDictParams` in and out around every pass, and
-`nn.GRU` has no vmap batching rule (`aten::gru`), so neither runs under `torch.vmap`.
-The loss is `algos.losses.plain_td_loss`, the plain-PyTorch TD loss that
-`benchmarks.update_reference` uses too (tested equal to the real loss modules), called with each seed's parameters through
-`TensorDict.to_module` on the seed-0 modules, with the GRU written out step by step
-(`gru_sequence`; the same gate equations as `nn.GRU`). Under vmap every matmul of the S
-seeds becomes one batched matmul: at small batches, where a single update is bound
-by per-op overhead rather than FLOPs, S updates cost little more than one.
+The loss is `algos.losses.td_loss`, called with each seed's parameters through
+`TensorDict.to_module` on one copy of the networks (`QFunction`, `Mixer`). With S > 1 it
+runs under `torch.vmap`: every matmul of the S seeds becomes one batched matmul, and at
+small batches, where a single update is bound by per-op overhead rather than FLOPs, S
+updates cost little more than one (the GRU then runs gate by gate, `gru_sequence`:
+`nn.GRU` has no vmap rule). With S = 1 it is called directly on seed 0's slice, with
+the GRU as one `nn.GRU` call, which is faster for one seed.
 
-Per seed, exactly as a single run: gradient clipping on the seed's own total norm,
-Adam (elementwise, so one Adam over stacked tensors is S independent ones), the target
-rule, and the divergence check.
+Per seed: gradient clipping on the seed's own total norm, Adam (elementwise, so one
+Adam over stacked tensors is S independent ones), the target rule, and the divergence
+check.
 """
 
 from __future__ import annotations
 
-import copy
 import math
 from collections.abc import Sequence
 
 import torch
 from tensordict import TensorDict, TensorDictBase
-from torch import nn
-from torch.nn import functional as F
 from torchrl.objectives import HardUpdate, SoftUpdate
 
 from algos.base import Algorithm
-from algos.losses import Batch, plain_td_loss
-from algos.networks import Conv1dFeatures
+from algos.losses import Batch, td_loss
 
-GROUPS = (  # (stacked group, the loss module's online params, its target params)
+GROUPS = (  # (stacked group, the parameter holder's online params, its target params)
     ("value", "value_network_params", "target_value_network_params"),
     ("mixer", "mixer_network_params", "target_mixer_network_params"),
 )
@@ -51,33 +46,6 @@ class SeedsDiverged(RuntimeError):
         super().__init__(f"non-finite loss / gradient norm for stacked seeds {seeds}")
 
 
-def gru_sequence(x: torch.Tensor, gru: nn.GRU) -> torch.Tensor:
-    """`nn.GRU`'s output `[N, T, H]` for inputs `[N, T, E]` from h_0 = 0, one op per gate.
-
-    Reads the GRU's parameters as attributes, so it runs with whatever `to_module` put
-    there (a seed's slice under vmap). Gates in nn.GRU's order (reset, update, new).
-    """
-    gates_x = F.linear(x, gru.weight_ih_l0, gru.bias_ih_l0)  # every step's input part at once
-    hidden = x.new_zeros(x.shape[0], gru.hidden_size)
-    outputs = []
-    for gate_x in gates_x.unbind(1):  # unbind: one backward for all steps, not T slices
-        gate_h = F.linear(hidden, gru.weight_hh_l0, gru.bias_hh_l0)
-        reset_x, update_x, new_x = gate_x.chunk(3, -1)
-        reset_h, update_h, new_h = gate_h.chunk(3, -1)
-        reset = torch.sigmoid(reset_x + reset_h)
-        update = torch.sigmoid(update_x + update_h)
-        new = torch.tanh(new_x + reset * new_h)
-        hidden = new + update * (hidden - new)
-        outputs.append(hidden)
-    return torch.stack(outputs, 1)
-
-
-def _module_path(root: nn.Module, module: nn.Module) -> tuple[str, ...]:
-    """The key of `module`'s parameters inside `TensorDict.from_module(root)`."""
-    name = next(name for name, sub in root.named_modules() if sub is module)
-    return tuple(name.split(".")) if name else ()
-
-
 class StackedUpdate:
     """One gradient update of S seeds of one algorithm and config, vmapped over seeds."""
 
@@ -86,9 +54,9 @@ class StackedUpdate:
         self.algo, self.config = algo, cfg.algo
         self.seeds = len(loss_modules)
         template = loss_modules[0]
-        self.has_mixer = getattr(template, "has_mixer", False)
+        self.has_mixer = template.has_mixer
         self.groups = [g for g in GROUPS if g[0] == "value" or self.has_mixer]
-        self._parts(template)
+        self.q, self.mixer = template.loss_functions()  # one copy of the networks for all seeds
         # Online params and targets as [S, ...] tensors, keyed like the loss's own params.
         self.params = TensorDict(
             {g: self._stack(loss_modules, online, True) for g, online, _ in self.groups},
@@ -107,27 +75,16 @@ class StackedUpdate:
         self.optimizer = torch.optim.Adam(self.leaves, lr=cfg.algo.lr)
         self._import_adam(loss_modules, optimizers)
         self.vmapped_losses = torch.vmap(self._loss, in_dims=(0, 0, 0))
+        self.vmap = self.seeds > 1
+        """Whether `step` vmaps the loss over seeds (one seed: a direct call)."""
+        self.q.vmapped = self.vmap
+
+    @classmethod
+    def single(cls, algo: Algorithm, cfg, loss, optimizer, target_updater) -> StackedUpdate:
+        """The update of one seed (S = 1), as `train` runs it."""
+        return cls(algo, cfg, [loss], [optimizer], [target_updater])
 
     # -- parameters in and out ---------------------------------------------------------
-    def _parts(self, loss) -> None:
-        """Copies of the seed-0 modules for the vmapped loss to run (each seed's params
-        swapped in by `to_module`); copies, so the seeds' own actors are never touched."""
-        network = copy.deepcopy(loss.value_network)
-        for module in network.modules():
-            if isinstance(module, Conv1dFeatures):
-                module.as_matmul = True  # a batched matmul under vmap, not a grouped conv
-        if self.algo.recurrent:  # algos.networks.recurrent_qnet: pre, MultiAgentGRU, post
-            pre, gru, post = network.module[0].module
-            self.pre, self.gru, self.post = pre.module, gru.gru.gru, post.module
-            self.paths = {m: _module_path(network, m) for m in (self.pre, self.gru, self.post)}
-        else:
-            self.net = network.module[0].module
-            self.paths = {self.net: _module_path(network, self.net)}
-        if self.has_mixer:
-            mixer_network = copy.deepcopy(loss.mixer_network)
-            self.mixer = mixer_network.module
-            self.mixer_path = _module_path(mixer_network, self.mixer)
-
     @staticmethod
     def _stack(loss_modules, attribute: str, trainable: bool) -> TensorDictBase:
         stacked = torch.stack([getattr(m, attribute).data for m in loss_modules]).clone()
@@ -177,45 +134,28 @@ class StackedUpdate:
             target_updater.counter = self.counter
 
     # -- the loss of one seed (vmapped) -------------------------------------------------
-    def _q(self, params: TensorDictBase, obs: torch.Tensor) -> torch.Tensor:
-        # Every module sees 2-D inputs [rows, features]: under vmap a matmul of a 2-D input
-        # with per-seed weights is one batched matmul, while a [B, T, n, features] input
-        # broadcasts the weights over B * T (a copy each) into thousands of tiny matmuls.
-        if not self.algo.recurrent:
-            with params.get(self.paths[self.net]).to_module(self.net):
-                values = self.net(obs.reshape(-1, obs.shape[-1]))
-            return values.reshape(*obs.shape[:-1], -1)
-        b, steps, n, obs_dim = obs.shape
-        with params.get(self.paths[self.pre]).to_module(self.pre):
-            embedding = self.pre(obs.transpose(1, 2).reshape(b * n * steps, obs_dim))
-        with params.get(self.paths[self.gru]).to_module(self.gru):
-            memory = gru_sequence(embedding.reshape(b * n, steps, -1), self.gru)
-        with params.get(self.paths[self.post]).to_module(self.post):
-            values = self.post(memory.reshape(b * n * steps, -1))
-        return values.reshape(b, n, steps, -1).transpose(1, 2)
-
-    def _mix(self, params: TensorDictBase, values, state) -> torch.Tensor:
-        mixer_params = params.get(self.mixer_path, None)
-        if mixer_params is None:  # VDN's sum has no parameters
-            return self.mixer(values)
-        with mixer_params.to_module(self.mixer):
-            return self.mixer(values, state)
-
     def _loss(self, params: TensorDictBase, targets: TensorDictBase, batch: Batch) -> torch.Tensor:
-        mixers = {}
-        if self.has_mixer:
+        q, mixer, mixers = self.q, self.mixer, {}
+        if mixer is not None:
             mixers = {
-                "mix_online": lambda values, state: self._mix(params["mixer"], values, state),
-                "mix_target": lambda values, state: self._mix(targets["mixer"], values, state),
+                "mix_online": lambda values, state: mixer(params["mixer"], values, state),
+                "mix_target": lambda values, state: mixer(targets["mixer"], values, state),
             }
-        return plain_td_loss(
+        return td_loss(
             batch,
             self.algo,
             self.config,
-            lambda obs: self._q(params["value"], obs),
-            lambda obs: self._q(targets["value"], obs),
+            lambda obs: q(params["value"], obs),
+            lambda obs: q(targets["value"], obs),
             **mixers,
         )
+
+    def losses(self, batch: Batch) -> torch.Tensor:
+        """Every seed's loss `[S]` on `batch` (each tensor `[S, ...]`)."""
+        if self.vmap:
+            return self.vmapped_losses(self.params, self.targets, batch)
+        first = {key: value[0] for key, value in batch.items()}
+        return self._loss(self.params[0], self.targets[0], first).unsqueeze(0)
 
     # -- the update ------------------------------------------------------------------------
     def step(self, batch: dict[str, torch.Tensor]) -> list[float]:
@@ -224,7 +164,7 @@ class StackedUpdate:
         Raises `SeedsDiverged` (before any parameter moves) if a seed's loss or gradient
         norm is not finite.
         """
-        losses = self.vmapped_losses(self.params, self.targets, batch)  # [S]
+        losses = self.losses(batch)  # [S]
         self.optimizer.zero_grad(set_to_none=True)
         losses.sum().backward()  # seed s's loss reaches only seed s's slice
         grads = [leaf.grad for leaf in self.leaves]

@@ -7,10 +7,10 @@ Every batch starts from fresh episodes (the collector resets at each iteration),
 the state between two batches is just networks, optimizer, replay buffer and random
 generators: a checkpoint there resumes bit-exactly.
 
-`train` runs one cell. `train_seeds` runs S cells that differ only in the seed in one
-process: each keeps its own env, collector, buffer, exploration and RNG stream (a
-`Cell`), and their gradient updates run as one vmapped update (`algos.stacked`), so
-each seed's run folder is the one a single run of that seed writes.
+`train_seeds` runs S >= 1 cells that differ only in the seed in one process: each keeps
+its own env, collector, buffer, exploration and RNG stream (a `Cell`), and their
+gradient updates run as one update (`algos.stacked`, vmapped over seeds when S > 1), so
+each seed's run folder is the one a single run of that seed writes. `train` is S = 1.
 """
 
 from __future__ import annotations
@@ -34,30 +34,12 @@ __all__ = ["train", "train_seeds"]
 def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     """Run (or resume, or skip) one benchmark cell; return its summary.
 
-    `cfg` is the typed config object (`OmegaConf.to_object` of the Hydra config).
-    SIGUSR2 / SIGTERM make it checkpoint at the next batch boundary and raise
+    `cfg` is the typed config object (`OmegaConf.to_object` of the Hydra config). The
+    one seed trains through the same update as seeds side by side (`train_seeds` with
+    S = 1). SIGUSR2 / SIGTERM make it checkpoint at the next batch boundary and raise
     `algos.preemption.Preempted`; the previous signal handlers are back afterwards.
     """
-    with PreemptionGuard() as guard:
-        cell = Cell(cfg, run_path)
-        if cell.finished is not None:
-            return cell.finished
-        try:
-            cell.start()
-            for _ in range(cell.remaining):
-                cell.collect()
-                start = time.perf_counter()
-                losses = [cell.update() for _ in range(cell.updates_due())]
-                cell.record(losses, time.perf_counter() - start, guard)
-                if guard.requested:  # even after the last batch: the rerun writes the summary
-                    cell.close()
-                    guard.stop(
-                        f"checkpoint at frame {cell.state['frames']} in {cell.run.path}; "
-                        "rerun to resume"
-                    )
-            return cell.finish()
-        finally:
-            cell.release()
+    return train_seeds(dataclasses.replace(cfg, seeds=[]), {cfg.seed: run_path})[cfg.seed]
 
 
 def train_seeds(cfg: TrainConfig, run_paths: dict[int, Any]) -> dict[int, dict[str, Any]]:
@@ -84,9 +66,7 @@ def train_seeds(cfg: TrainConfig, run_paths: dict[int, Any]) -> dict[int, dict[s
                 for seed, cell in cells.items():
                     cell.close()
                     cell.release()
-                    summaries[seed] = train(
-                        dataclasses.replace(cfg, seed=seed, seeds=[]), cell.run.path
-                    )
+                    summaries[seed] = train(dataclasses.replace(cfg, seed=seed), cell.run.path)
                 return summaries
             _train_side_by_side(cells, summaries, guard)
     finally:
@@ -98,7 +78,7 @@ def train_seeds(cfg: TrainConfig, run_paths: dict[int, Any]) -> dict[int, dict[s
 def _train_side_by_side(
     cells: dict[int, Cell], summaries: dict[int, Any], guard: PreemptionGuard
 ) -> None:
-    """The cells' batches in lockstep, their updates as one vmapped update."""
+    """The cells' batches in lockstep, their updates as one (vmapped if S > 1)."""
     failures = []
     active = list(cells.values())
     stack = _stack(active)
@@ -141,7 +121,7 @@ def _train_side_by_side(
         if cell in active:
             summaries[seed] = cell.finish()
     if failures:
-        raise DivergenceError(f"runs diverged: {', '.join(map(str, failures))}")
+        raise DivergenceError("; ".join(failures))
 
 
 def _stack(cells: list[Cell]) -> StackedUpdate | None:
@@ -163,13 +143,12 @@ def _stacked(batches: list[Batch]) -> Batch:
 
 def _drop_failed(stack: StackedUpdate, cells: list[Cell], diverged: SeedsDiverged) -> list:
     """Hand every cell its state from before the failed update; mark the diverged ones
-    failed (their summaries); return their run folders."""
+    failed (their summaries); return what failed (run folder, reason, update) for each."""
     failed = []
     for index, cell in enumerate(cells):
         stack.export(index, cell.loss_module, cell.optimizer, cell.target_updater)
         if index in diverged.seeds:
             loss, norm = diverged.losses[index], diverged.norms[index]
             error = DivergenceError(f"non-finite loss {loss} / gradient norm {norm}")
-            print(f"[seeds] {cell.fail(error)}")
-            failed.append(cell.run.path)
+            failed.append(str(cell.fail(error)))
     return failed

@@ -99,6 +99,7 @@ def update_point(algo_name: str, n_uavs: int, n_updates: int, seed: int) -> dict
     import torch
 
     from algos import components, get_algorithm
+    from algos.stacked import StackedUpdate
     from benchmarks.train_throughput import compose_config
 
     baseline = _rss_mib()
@@ -125,11 +126,11 @@ def update_point(algo_name: str, n_uavs: int, n_updates: int, seed: int) -> dict
     for batch in collector:
         buffer.extend(components.replay_episodes(batch, algo))
     collector.shutdown()
+    stack = StackedUpdate.single(algo, cfg, loss_module, optimizer, target_updater)
     times = []
     for index in range(WARMUP_UPDATES + n_updates):
         start = time.perf_counter()
-        components.update(algo, buffer, loss_module, optimizer, cfg)
-        target_updater.step()
+        components.update(algo, buffer, stack, cfg)
         if index >= WARMUP_UPDATES:
             times.append(time.perf_counter() - start)
     return {

@@ -14,8 +14,8 @@ replay_episodes), so what is timed is what `train()` runs:
   the trainer's `collect_time`: the collector's next batch plus cutting it to the
   replay keys. Every batch goes into the replay buffer;
 - updates: on that filled buffer, 3 warm-up then `--updates` timed calls of
-  `components.update` (sample, loss, backward, clip, Adam step), each followed by the
-  target updater's step, as in the training loop;
+  `components.update` (sample, then the one-seed update of `algos.stacked`: loss,
+  backward, clip, Adam step, target rule), as in the training loop;
 - the reference (`benchmarks.update_reference`): the same update in plain PyTorch on
   copies of the learner's own modules and weights, sampling from the buffer's data
   pre-built as tensors. Both include sampling, so `real/ref` compares whole updates;
@@ -161,13 +161,13 @@ def measure_updates(
     (seeds > 1) one stacked update of `seeds` copies."""
     reference = ReferenceUpdate(algo, loss_module, cfg)
     replay = TensorReplay(buffer, algo, cfg.algo.batch_episodes, cfg.env.t_limit, cfg.seed)
+    single = StackedUpdate.single(algo, cfg, loss_module, optimizer, target_updater)
     stack = StackedUpdate(
         algo, cfg, *([m] * seeds for m in (loss_module, optimizer, target_updater))
     )
 
     def real() -> None:
-        components.update(algo, buffer, loss_module, optimizer, cfg)
-        target_updater.step()
+        components.update(algo, buffer, single, cfg)
 
     def stacked() -> None:
         samples = [

@@ -30,7 +30,7 @@ from tensordict import TensorDictBase
 from torch import nn
 
 from algos.base import Algorithm
-from algos.losses import Batch, batch_tensors, plain_td_loss
+from algos.losses import Batch, batch_tensors, q_network, td_loss
 
 
 class TensorReplay:
@@ -70,8 +70,8 @@ def plain_copy(network: nn.Module, params: TensorDictBase, trainable: bool) -> n
 
 def recurrent_parts(actor: nn.Module) -> tuple[nn.Module, nn.GRU, nn.Module]:
     """(pre, GRU, post) of an `algos.networks.recurrent_qnet` actor (network, QValueModule)."""
-    pre, gru, post = actor.module[0].module
-    return pre.module, gru.gru.gru, post.module
+    network = q_network(actor)
+    return network.pre, network.gru, network.post
 
 
 def recurrent_q(parts: tuple[nn.Module, nn.GRU, nn.Module], seq: torch.Tensor) -> torch.Tensor:
@@ -95,7 +95,7 @@ class ReferenceUpdate:
         if algo.recurrent:
             self.online, self.target = recurrent_parts(online), recurrent_parts(target)
         else:
-            self.online, self.target = online.module[0].module, target.module[0].module
+            self.online, self.target = q_network(online).module, q_network(target).module
         self.mixer = self.target_mixer = None
         online_modules, target_modules = [online], [target]
         if getattr(loss_module, "has_mixer", False):
@@ -124,7 +124,7 @@ class ReferenceUpdate:
                 "mix_online": lambda values, state: self._mix(self.mixer, values, state),
                 "mix_target": lambda values, state: self._mix(self.target_mixer, values, state),
             }
-        return plain_td_loss(
+        return td_loss(
             batch,
             self.algo,
             self.config,

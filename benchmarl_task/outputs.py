@@ -1,26 +1,19 @@
-"""The run-folder format of `algos.run_folder`, written from the BenchMARL venv.
-
-`algos.run_folder` cannot be imported here (importing `algos` needs the main stack), so
-its column lists are repeated and tests/test_benchmarl.py checks that they still agree.
-A run folder `<sweep>/<scenario>/benchmarl_<algorithm>/n<k>/seed<s>/` holds:
+"""The run-folder format (`conf.run_format`, shared with the trainer), written from the
+BenchMARL venv, where `algos` cannot be imported. A run folder `<sweep>/<scenario>/benchmarl_<algorithm>/n<k>/seed<s>/` holds:
 
     config.yaml    what was run: env, BenchMARL algorithm, model and experiment configs
     eval.csv       EVAL_COLUMNS, one row per evaluation of our protocol, from frame 0
     train.csv      TRAIN_COLUMNS, one row per BenchMARL iteration (NaN where n/a)
     summary.json   every field `benchmarks.sweep_runs` requires, status "finished" last
 
-Every file is written to a temporary sibling and renamed, as the trainer does. The
+Every file is written to a temporary sibling and renamed (`conf.run_format`). The
 fingerprint is `conf.run_identity.fingerprint` (plain Python, importable anywhere).
 """
 
 from __future__ import annotations
 
-import csv
-import io
 import json
-import os
 import platform
-import tempfile
 import tomllib
 from importlib import metadata
 from pathlib import Path
@@ -28,12 +21,17 @@ from typing import Any
 
 import yaml
 
+from conf.run_format import (
+    EVAL_COLUMNS,
+    TRAIN_COLUMNS,
+    atomic_write_text,
+    finished_summary,
+    summary_metrics,
+    write_csv,
+)
 from conf.run_identity import claim_folder
-from envs.uav_search import EPISODE_METRICS
 
-METRICS = EPISODE_METRICS
-EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
-TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
+__all__ = ["RunFolder", "summary_metrics", "versions"]
 VERSION_PACKAGES = (
     ("torch", "torch"),
     ("torchrl", "torchrl"),
@@ -41,29 +39,6 @@ VERSION_PACKAGES = (
     ("benchmarl", "benchmarl"),
     ("uav-search-bench", "uav_search_bench"),
 )
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as handle:
-            handle.write(text)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
-def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
-    buffer = io.StringIO()
-    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
-    writer.writeheader()
-    writer.writerows(rows)
-    atomic_write_text(path, buffer.getvalue())
 
 
 PYPROJECT = Path(__file__).resolve().parents[1] / "pyproject.toml"
@@ -83,13 +58,6 @@ def versions() -> dict[str, str]:
     return found
 
 
-def summary_metrics(rows: list[dict[str, Any]]) -> tuple[dict[str, float], dict[str, float]]:
-    """(final, best) as the trainer picks them: the last row; max targets, then reward."""
-    final = {k: rows[-1][k] for k in METRICS}
-    best_row = max(rows, key=lambda r: (r["targets_found"], r["episode_reward"]))
-    return final, {k: best_row[k] for k in METRICS}
-
-
 class RunFolder:
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -99,10 +67,7 @@ class RunFolder:
         self.summary = self.path / "summary.json"
 
     def finished_summary(self) -> dict[str, Any] | None:
-        if not self.summary.is_file():
-            return None
-        summary = json.loads(self.summary.read_text(encoding="utf-8"))
-        return summary if summary.get("status") == "finished" else None
+        return finished_summary(self.path)
 
     def claim(self, config: dict[str, Any], overwrite: bool = False) -> Path | None:
         """Make this folder the home of a run of `config`, as `algos.run_folder` does.

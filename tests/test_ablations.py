@@ -17,10 +17,9 @@ from hypothesis import strategies as st
 from torch import nn
 from torchrl.data import RandomSampler, SliceSampler
 from torchrl.modules import set_recurrent_mode
-from torchrl.objectives import DQNLoss
 
 from algos import components
-from algos.losses import RecurrentTDLoss, batch_tensors
+from algos.losses import TDParams, batch_tensors
 from algos.networks import Conv1dFeatures, DuelingHead, recurrent_qnet
 from algos.podqn import ABLATIONS, PODQN, PODQNConfig, ablation_labels, ablation_overrides
 from algos.stacked import StackedUpdate
@@ -80,7 +79,7 @@ def test_defaults_keep_table_1_training_settings():
     algo = podqn()
     assert algo.recurrent and algo.double_dqn
     loss = algo.make_loss(algo.make_actor())
-    assert isinstance(loss, RecurrentTDLoss) and loss.double_dqn
+    assert isinstance(loss, TDParams) and not loss.has_mixer
     assert len(algo.env_transforms()) == 2  # is_init and the GRU's hidden state
 
 
@@ -106,8 +105,7 @@ def test_each_field_switches_exactly_its_component(front_end, dueling, double, r
     assert (nn.GRU in present) == recurrent
     assert algo.recurrent == recurrent and algo.double_dqn == double
     loss = algo.make_loss(algo.make_actor())
-    assert loss.double_dqn == double
-    assert isinstance(loss, RecurrentTDLoss if recurrent else DQNLoss)
+    assert isinstance(loss, TDParams) and loss.algo is algo
     env = components.with_transforms(UAVSearchEnv(num_envs=2, n_uavs=n_uavs, seed=0), algo)
     td = algo.make_actor()(env.reset())
     assert td.get(("agents", "action")).shape == (2, n_uavs)
@@ -116,7 +114,7 @@ def test_each_field_switches_exactly_its_component(front_end, dueling, double, r
 
 def test_linear_front_end_is_one_linear_to_the_conv_stacks_width():
     algo = podqn(3, front_end="linear")
-    first = algo.make_network()[0].module[0]
+    first = algo.make_network().pre[0]
     assert isinstance(first, nn.Linear)
     assert (first.in_features, first.out_features) == (15, Conv1dFeatures(15).out_features)
 

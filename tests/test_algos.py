@@ -15,7 +15,7 @@ from torchrl.objectives import HardUpdate, SoftUpdate
 
 from algos import ALGORITHMS, get_algorithm
 from algos.components import first_episodes, with_transforms
-from algos.losses import RecurrentTDLoss
+from algos.losses import TDParams
 from algos.networks import Conv1dFeatures, DuelingHead
 from algos.registry import LEARNERS
 from envs import UAVSearchEnv
@@ -167,13 +167,13 @@ def test_losses_and_target_updates_match_the_spec_table():
     ]:  # fmt: skip
         algo, _ = build(name)
         loss = algo.make_loss(algo.make_actor())
-        assert loss.double_dqn is double, name
+        assert algo.double_dqn is double and isinstance(loss, TDParams), name
         assert isinstance(algo.make_target_updater(loss), updater), name
     for name in ("vdn", "qmix"):
         algo, _ = build(name)
         assert algo.team_reward and algo.recurrent
         loss = algo.make_loss(algo.make_actor())
-        assert isinstance(loss, RecurrentTDLoss) and loss.has_mixer and not loss.double_dqn
+        assert isinstance(loss, TDParams) and loss.has_mixer and not algo.double_dqn
         assert isinstance(algo.make_target_updater(loss), HardUpdate), name
 
 

@@ -37,10 +37,16 @@ needs_venv = pytest.mark.skipif(
 
 
 def test_repeated_constants_match_ours():
-    assert outputs.EVAL_COLUMNS == run_folder.EVAL_COLUMNS
-    assert outputs.TRAIN_COLUMNS == run_folder.TRAIN_COLUMNS
-    assert outputs.METRICS == run_folder.METRICS
     assert evaluation.EVAL_SEED_OFFSET == EVAL_SEED_OFFSET
+
+
+@pytest.mark.parametrize(
+    "name", ["EVAL_COLUMNS", "TRAIN_COLUMNS", "atomic_write_text", "write_csv"]
+)
+def test_both_runners_write_the_one_run_folder_format(name):
+    from conf import run_format
+
+    assert getattr(outputs, name) is getattr(run_format, name) is getattr(run_folder, name)
 
 
 SCENARIOS = [

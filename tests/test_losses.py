@@ -1,9 +1,12 @@
-"""The recurrent TD loss against a step-by-step replay of the stored episodes (SPEC §7)."""
+"""The one TD loss (algos.losses): recurrent targets against a step-by-step replay of the
+stored episodes (SPEC §7), feed-forward losses against TorchRL's DQNLoss, and a new
+target rule through the `bootstrap_value` hook alone."""
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 from types import SimpleNamespace
 
 import pytest
@@ -14,9 +17,11 @@ from torch import nn
 from torchrl.data import LazyTensorStorage, SliceSampler, TensorDictReplayBuffer
 from torchrl.objectives import HardUpdate
 
-from algos import LearnerConfig, get_algorithm
-from algos.components import replay_episodes, update, with_transforms
-from algos.losses import TEAM_VALUE_KEY, RecurrentTDLoss
+from algos import LearnerConfig, components, get_algorithm, losses
+from algos.components import replay_episodes, with_transforms
+from algos.dqn import DQN
+from algos.losses import TEAM_VALUE_KEY, TDParams, batch_tensors
+from algos.stacked import StackedUpdate
 from envs import UAVSearchEnv
 
 OBS = ("agents", "observation")
@@ -86,9 +91,8 @@ def replay(actor, seq: torch.Tensor, hidden_size: int) -> torch.Tensor:
 
 
 def fresh_mixer(algo) -> TensorDictModule:
-    return TensorDictModule(
-        algo.make_mixer(), in_keys=algo.mixer_in_keys(), out_keys=[TEAM_VALUE_KEY]
-    )
+    in_keys = [("agents", "chosen_action_value"), *(["state"] if algo.uses_state else [])]
+    return TensorDictModule(algo.make_mixer(), in_keys=in_keys, out_keys=[TEAM_VALUE_KEY])
 
 
 def mix(mixer, values: torch.Tensor, state: torch.Tensor) -> torch.Tensor:
@@ -109,14 +113,14 @@ def test_td_targets_equal_a_step_by_step_replay_of_the_stored_episodes(name, tmp
     truncated = batch.get(("next", "truncated")).squeeze(-1) & mask
     assert terminated.any() and truncated.any(), "both ways an episode ends"
     loss = algo.make_loss(algo.make_actor())
-    assert isinstance(loss, RecurrentTDLoss)
+    assert isinstance(loss, TDParams)
     with torch.no_grad():  # a target network unlike the online one, or the test is weak
         for name_ in ("target_value_network_params", "target_mixer_network_params"):
             if hasattr(loss, name_):
                 getattr(loss, name_).apply(lambda p: p.add_(0.1 * torch.randn_like(p)))
     with torch.no_grad():
-        chosen, target, loss_mask = loss.td_terms(batch)
-    torch.testing.assert_close(loss_mask, mask)
+        chosen, target = loss.td_terms(batch)
+    torch.testing.assert_close(batch_tensors(batch, algo)["mask"], mask)
 
     # The stored episodes as they happened: o_0..o_{L-1}, then the final next observation.
     obs, next_obs = batch.get(OBS), batch.get(("next", *OBS))
@@ -160,17 +164,28 @@ def test_td_targets_equal_a_step_by_step_replay_of_the_stored_episodes(name, tmp
 
 
 @pytest.mark.parametrize("name", RECURRENT)
-def test_an_update_runs_two_gru_passes(name, tmp_path):
+@pytest.mark.parametrize("seeds", [1, 2])
+def test_an_update_runs_two_gru_passes(name, seeds, tmp_path, monkeypatch):
+    """Online and target, each once over o_0..o_T: one seed through `nn.GRU`, seeds
+    side by side (vmapped) through `gru_sequence`."""
     algo, _, buffer = sampled(name, tmp_path)
     loss = algo.make_loss(algo.make_actor())
     optimizer = torch.optim.Adam(loss.parameters(), lr=1e-4)
-    calls = []
-    grus = [m for m in loss.value_network.modules() if isinstance(m, nn.GRU)]
-    assert len(grus) == 1
-    grus[0].register_forward_hook(lambda *_: calls.append(1))
-    cfg = SimpleNamespace(algo=SimpleNamespace(batch_episodes=12, grad_clip=10.0))
-    update(algo, buffer, loss, optimizer, cfg)
-    assert len(calls) == 2  # online and target, each once over o_0..o_T
+    cfg = SimpleNamespace(algo=dataclasses.replace(algo.config, batch_episodes=12))
+    stack = StackedUpdate(algo, cfg, [loss] * seeds, [optimizer] * seeds, [HardUpdate(loss)])
+    lengths = []
+    if seeds == 1:
+        stack.q.network.gru.register_forward_hook(
+            lambda _, args, __: lengths.append(args[0].shape[1])
+        )
+    else:
+        real_gru = losses.gru_sequence
+        monkeypatch.setattr(
+            losses, "gru_sequence", lambda x, g: lengths.append(x.shape[1]) or real_gru(x, g)
+        )
+    batch = batch_tensors(components.sample_batch(algo, buffer, cfg), algo)
+    stack.step({key: torch.stack([value] * seeds) for key, value in batch.items()})
+    assert lengths == [T_LIMIT + 1, T_LIMIT + 1]
 
 
 @pytest.mark.parametrize("name", RECURRENT)
@@ -211,7 +226,6 @@ REWARDS = (("next", "reward"), ("next", "agents", "reward"))
 @pytest.mark.parametrize("name", LEARNERS)
 def test_reward_scale_c_equals_scale_one_on_rewards_times_c(name, tmp_path):
     algo, batch, _ = sampled(name, tmp_path, num_envs=6)
-    batch = algo.prepare_batch(batch)
     actor = algo.make_actor()
     scaled = copy.copy(algo)
     scaled.config = dataclasses.replace(algo.config, reward_scale=0.05)
@@ -238,3 +252,75 @@ def test_slices_that_do_not_start_an_episode_are_refused(tmp_path):
     algo, batch, _ = sampled("podqn", tmp_path, num_envs=2)
     with pytest.raises(ValueError, match="episode start"):
         algo.make_loss(algo.make_actor())(batch[:, 1:])
+
+
+FEED_FORWARD = ["dqn", "double_dqn", "dueling_dqn"]
+
+
+def transitions(name: str, tmp_path, **config):
+    """(algo, its loss, a sampled batch of 240 single transitions) with a target net
+    unlike the online one."""
+    algo, _, buffer = sampled(name, tmp_path, num_envs=6, **config)
+    flat = buffer.storage[: len(buffer)]
+    batch = flat[torch.randperm(len(flat), generator=torch.Generator().manual_seed(0))[:240]]
+    loss = algo.make_loss(algo.make_actor())
+    with torch.no_grad():
+        loss.target_value_network_params.apply(lambda p: p.add_(0.1 * torch.randn_like(p)))
+    return algo, loss, batch
+
+
+@pytest.mark.parametrize("name", FEED_FORWARD)
+@pytest.mark.parametrize("loss_function", ["l2", "smooth_l1"])
+def test_feed_forward_losses_equal_torchrls_dqnloss(name, loss_function, tmp_path):
+    """An independent implementation: TorchRL's DQNLoss with the same weights, per-UAV
+    rewards and done flags at the agents' shape, gives the same loss."""
+    from torchrl.objectives import DQNLoss
+
+    algo, loss, batch = transitions(name, tmp_path, loss_function=loss_function)
+    reference = DQNLoss(
+        algo.make_actor(), delay_value=True, double_dqn=algo.double_dqn,
+        loss_function=loss_function, action_space="categorical",
+    )  # fmt: skip
+    reference.set_keys(
+        action=("agents", "action"), action_value=ACTION_VALUE,
+        value=("agents", "chosen_action_value"), reward=("agents", "reward"),
+        done=("agents", "done"), terminated=("agents", "terminated"),
+    )  # fmt: skip
+    reference.make_value_estimator(gamma=algo.config.gamma)
+    reference.load_state_dict(loss.state_dict(), strict=False)
+    flags = batch.clone()
+    for key in ("done", "terminated"):
+        flag = flags.get(("next", key))
+        flags.set(("next", "agents", key), flag.unsqueeze(-2).expand(*flags.shape, 3, 1))
+    torch.testing.assert_close(loss(batch)["loss"], reference(flags)["loss"])
+
+
+class HalfwayDQN(DQN):
+    """A new target rule through the hook alone: bootstrap from the mean of the max and
+    the mean action value (a test algorithm, not in the registry)."""
+
+    name = "halfway_dqn"
+
+    def bootstrap_value(self, q_next_target, q_next_online):
+        greedy = q_next_target.max(-1, keepdim=True).values
+        return 0.5 * (greedy + q_next_target.mean(-1, keepdim=True))
+
+
+def test_a_new_target_rule_changes_the_td_target_through_the_hook_alone(tmp_path):
+    algo, loss, batch = transitions("dqn", tmp_path)
+    halfway = HalfwayDQN(algo.config, UAVSearchEnv(num_envs=1, n_uavs=3, seed=0))
+    new_loss = halfway.make_loss(algo.make_actor())
+    new_loss.load_state_dict(loss.state_dict())
+    with torch.no_grad():
+        chosen, target = loss.td_terms(batch)
+        new_chosen, new_target = new_loss.td_terms(batch)
+        target_actor = copy_of(algo.make_actor(), loss.target_value_network_params)
+        q_next = target_actor(batch["next"].clone()).get(ACTION_VALUE)
+    torch.testing.assert_close(new_chosen, chosen)  # the same Q(o_t, a_t)
+    alive = ~batch.get(("next", "terminated")).unsqueeze(-2)
+    value = 0.5 * (q_next.max(-1, keepdim=True).values + q_next.mean(-1, keepdim=True))
+    reward = batch.get(("next", "agents", "reward"))
+    expected = (reward + algo.config.gamma * alive * value).squeeze(-1)
+    torch.testing.assert_close(new_target, expected)
+    assert not torch.allclose(new_target, target)
+    assert math.isfinite(new_loss(batch)["loss"].item())

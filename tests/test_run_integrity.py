@@ -16,11 +16,11 @@ import pytest
 import torch
 
 import algos.cell as cell_module
-import algos.run_folder as run_folder
 import algos.trainer as trainer
 from algos.run_folder import CorruptRunFolder, RunConfigMismatch, RunFolder, RunFolderBusy
 from benchmarks.report import ReportError, build_report
 from benchmarks.sweep_runs import CorruptRunError, RunKey, load_run
+from conf import run_format
 from conf.checks import ConfigValueError
 from conf.resources import ResourceError, check_memory, estimate_memory
 from envs import ConfigError, EnvConfig, UAVSearchEnv
@@ -67,17 +67,17 @@ def reference_run(tmp_path_factory) -> tuple[Path, list[str]]:
     """An uninterrupted smoke run, and the name of every file it wrote, in order."""
     folder = tmp_path_factory.mktemp("reference") / "run"
     written: list[str] = []
-    real = run_folder.atomic_write_bytes
+    real = run_format.atomic_write_bytes
 
     def recording(path, data):
         written.append(Path(path).name)
         real(path, data)
 
-    run_folder.atomic_write_bytes = recording
+    run_format.atomic_write_bytes = recording
     try:
         trainer.train(compose_config(*SMOKE), folder)
     finally:
-        run_folder.atomic_write_bytes = real
+        run_format.atomic_write_bytes = real
     return folder, written
 
 
@@ -102,7 +102,7 @@ def test_a_crash_at_any_write_of_the_final_commit_reruns_to_the_uninterrupted_fi
     for index in indices:
         folder = tmp_path / f"crash_at_{index}_{written[index]}"
         calls = {"n": 0}
-        real = run_folder.atomic_write_bytes
+        real = run_format.atomic_write_bytes
 
         def crashing(path, data, index=index, calls=calls, real=real):
             calls["n"] += 1
@@ -110,10 +110,10 @@ def test_a_crash_at_any_write_of_the_final_commit_reruns_to_the_uninterrupted_fi
                 raise Killed  # before the rename: the old file (if any) stays
             real(path, data)
 
-        monkeypatch.setattr(run_folder, "atomic_write_bytes", crashing)
+        monkeypatch.setattr(run_format, "atomic_write_bytes", crashing)
         with pytest.raises(Killed):
             trainer.train(compose_config(*SMOKE), folder)
-        monkeypatch.setattr(run_folder, "atomic_write_bytes", real)
+        monkeypatch.setattr(run_format, "atomic_write_bytes", real)
         assert RunFolder(folder).finished_summary() is None, written[index]
         trainer.train(compose_config(*SMOKE), folder)
         assert_same_run(folder, reference)
@@ -150,7 +150,7 @@ def test_a_resume_rewrites_csvs_that_ran_past_the_checkpoint(tmp_path, monkeypat
     """Killed between the CSVs and the checkpoint that covers them: the CSVs are ahead;
     the resume rewrites them from the checkpoint and the rows are never doubled."""
     folder = tmp_path / "run"
-    real = run_folder.atomic_write_bytes
+    real = run_format.atomic_write_bytes
     seen = {"checkpoints": 0}
 
     def die_at_third_checkpoint(path, data):
@@ -160,11 +160,11 @@ def test_a_resume_rewrites_csvs_that_ran_past_the_checkpoint(tmp_path, monkeypat
                 raise Killed
         real(path, data)
 
-    monkeypatch.setattr(run_folder, "atomic_write_bytes", die_at_third_checkpoint)
+    monkeypatch.setattr(run_format, "atomic_write_bytes", die_at_third_checkpoint)
     with pytest.raises(Killed):
         trainer.train(compose_config(*SMOKE), folder)
     assert [r["frames"] for r in read_csv(folder / "eval.csv")][-1] == "1200"
-    monkeypatch.setattr(run_folder, "atomic_write_bytes", real)
+    monkeypatch.setattr(run_format, "atomic_write_bytes", real)
     monkeypatch.setattr(cell_module.Cell, "collect", lambda self: (_ for _ in ()).throw(Killed))
     with pytest.raises(Killed):  # stop right after the resume's rebuild
         trainer.train(compose_config(*SMOKE), folder)

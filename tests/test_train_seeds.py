@@ -16,10 +16,10 @@ import torch
 import algos.cell as cell_module
 import algos.trainer as trainer
 from algos import components
-from algos.losses import batch_tensors
+from algos.losses import batch_tensors, gru_sequence
 from algos.preemption import Preempted
 from algos.registry import LEARNERS, get_algorithm
-from algos.stacked import StackedUpdate, gru_sequence
+from algos.stacked import StackedUpdate
 from tests.conftest import compose_config
 
 # smoke budget: 4 batches of 8 episodes, learning from the first; 2 updates per episode

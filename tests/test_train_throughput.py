@@ -12,6 +12,7 @@ import torch
 from algos import components
 from algos.losses import batch_tensors
 from algos.registry import get_algorithm
+from algos.stacked import StackedUpdate
 from benchmarks import train_throughput
 from benchmarks.update_reference import ReferenceUpdate, TensorReplay
 from tests.conftest import compose_config
@@ -80,9 +81,10 @@ def test_reference_loss_equals_the_learners_loss_on_the_same_batch(algo):
     for batch in collector:
         buffer.extend(components.replay_episodes(batch, spec))
     collector.shutdown()
+    stack = StackedUpdate.single(spec, cfg, loss_module, optimizer, target_updater)
     for _ in range(3):  # the target net now differs from the online one
-        components.update(spec, buffer, loss_module, optimizer, cfg)
-        target_updater.step()
+        components.update(spec, buffer, stack, cfg)
+    stack.export(0, loss_module, optimizer, target_updater)
     reference = ReferenceUpdate(spec, loss_module, cfg)
     batch = components.sample_batch(spec, buffer, cfg)
     real = loss_module(batch)["loss"].detach()

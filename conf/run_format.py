@@ -1,0 +1,77 @@
+"""The run-folder format both runners write: the trainer (`algos.run_folder`) and the
+BenchMARL runner (`benchmarl_task.outputs`, in its own venv, where `algos` cannot be
+imported). One definition of the columns, the atomic write and the summary's picks, so
+the two cannot drift apart; the report (`benchmarks.sweep_runs`) reads what they write.
+
+    config.yaml    what was run
+    eval.csv       EVAL_COLUMNS, one row per evaluation, from frame 0
+    train.csv      TRAIN_COLUMNS, one row per collected batch (BenchMARL: per iteration)
+    summary.json   status "finished" (written last), `summary_metrics`' final and best, ...
+
+Every file is written to a temporary sibling and renamed (`atomic_write_bytes`), so a
+crash never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import os
+import tempfile
+from pathlib import Path
+from typing import Any
+
+from envs.uav_search import EPISODE_METRICS
+
+METRICS = EPISODE_METRICS
+"""What every evaluation records: the env's own episode statistics (declared once there)."""
+EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
+TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
+CONFIG_FILE, EVAL_FILE, TRAIN_FILE, SUMMARY_FILE = (
+    "config.yaml", "eval.csv", "train.csv", "summary.json",
+)  # fmt: skip
+
+
+def atomic_write_bytes(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be shared
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    atomic_write_bytes(path, text.encode())
+
+
+def write_csv(path: Path, columns: tuple[str, ...], rows: list[dict[str, Any]]) -> None:
+    buffer = io.StringIO()
+    writer = csv.DictWriter(buffer, fieldnames=columns, lineterminator="\n")
+    writer.writeheader()
+    writer.writerows(rows)
+    atomic_write_text(path, buffer.getvalue())
+
+
+def summary_metrics(rows: list[dict[str, Any]]) -> tuple[dict[str, float], dict[str, float]]:
+    """(final, best) evaluation of a run: the last row; the most targets found, then the
+    highest reward, first of equals (the policy `best_policy.pt` keeps)."""
+    final = {k: rows[-1][k] for k in METRICS}
+    best_row = max(rows, key=lambda r: (r["targets_found"], r["episode_reward"]))
+    return final, {k: best_row[k] for k in METRICS}
+
+
+def finished_summary(folder: Path) -> dict[str, Any] | None:
+    """The folder's summary.json if it says finished, else None."""
+    path = Path(folder) / SUMMARY_FILE
+    if not path.is_file():
+        return None
+    summary = json.loads(path.read_text(encoding="utf-8"))
+    return summary if summary.get("status") == "finished" else None
