@@ -235,8 +235,10 @@ class Cell:
         with self.rng():
             return batch_tensors(sample_batch(self.algo, self.buffer, self.cfg), self.algo)
 
-    def record(self, losses: Sequence[float], update_time: float, guard: PreemptionGuard) -> None:
-        """Log the batch, evaluate and checkpoint when due (always once `guard` has a signal:
+    def record(
+        self, losses: Sequence[float], update_time: float, guard: PreemptionGuard, mode: str = ""
+    ) -> None:
+        """Log the batch (`mode`: how its updates ran), evaluate and checkpoint when due (always once `guard` has a signal:
         checked after the evaluation, which a signal may interrupt)."""
         with self.rng():
             state, elapsed = self.state, self.collect_time + update_time
@@ -248,10 +250,11 @@ class Cell:
                 "epsilon": self.epsilon,
                 "frames_per_s": self.frames_per_batch / max(self.collect_time, 1e-9),
                 "updates_per_s": len(losses) / max(update_time, 1e-9),
+                "update_mode": mode,
             }
             state["train_rows"].append(row)
             self.logger.log(
-                {k: v for k, v in row.items() if k != "frames"},
+                {k: v for k, v in row.items() if k not in ("frames", "update_mode")},
                 step=state["frames"],
                 prefix="train",
             )

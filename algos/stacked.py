@@ -50,7 +50,7 @@ class StackedUpdate:
     """One gradient update of S seeds of one algorithm and config, vmapped over seeds."""
 
     def __init__(self, algo: Algorithm, cfg, loss_modules: Sequence, optimizers: Sequence,
-                 target_updaters: Sequence):  # fmt: skip
+                 target_updaters: Sequence, vmap: bool | None = None):  # fmt: skip
         self.algo, self.config = algo, cfg.algo
         self.seeds = len(loss_modules)
         template = loss_modules[0]
@@ -75,9 +75,12 @@ class StackedUpdate:
         self.optimizer = torch.optim.Adam(self.leaves, lr=cfg.algo.lr)
         self._import_adam(loss_modules, optimizers)
         self.vmapped_losses = torch.vmap(self._loss, in_dims=(0, 0, 0))
-        self.vmap = self.seeds > 1
-        """Whether `step` vmaps the loss over seeds (one seed: a direct call)."""
-        self.q.vmapped = self.vmap
+        self.vmap = self.seeds > 1 if vmap is None else bool(vmap) and self.seeds > 1
+        """Whether `step` vmaps the loss over seeds; else each seed's loss is called
+        directly, one after another in one graph (`mode`)."""
+        # Seeds side by side run the vmapped ops even one after another (`loop`), so both
+        # ways give the same numbers: only the single seed uses the fused nn.GRU.
+        self.q.vmapped = self.seeds > 1
 
     @classmethod
     def single(cls, algo: Algorithm, cfg, loss, optimizer, target_updater) -> StackedUpdate:
@@ -150,12 +153,22 @@ class StackedUpdate:
             **mixers,
         )
 
+    @property
+    def mode(self) -> str:
+        """How the seeds' losses run: vmap (one vmapped call), loop (S direct calls, one
+        backward) or direct (one seed); train.csv's `update_mode`."""
+        return "vmap" if self.vmap else "loop" if self.seeds > 1 else "direct"
+
     def losses(self, batch: Batch) -> torch.Tensor:
         """Every seed's loss `[S]` on `batch` (each tensor `[S, ...]`)."""
         if self.vmap:
             return self.vmapped_losses(self.params, self.targets, batch)
-        first = {key: value[0] for key, value in batch.items()}
-        return self._loss(self.params[0], self.targets[0], first).unsqueeze(0)
+        return torch.stack(
+            [
+                self._loss(self.params[s], self.targets[s], {k: v[s] for k, v in batch.items()})
+                for s in range(self.seeds)
+            ]
+        )
 
     # -- the update ------------------------------------------------------------------------
     def step(self, batch: dict[str, torch.Tensor]) -> list[float]:

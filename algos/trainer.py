@@ -108,7 +108,7 @@ def _train_side_by_side(
         for index, cell in enumerate(active):
             if stack is not None:
                 stack.export(index, cell.loss_module, cell.optimizer, cell.target_updater)
-            cell.record(losses[cell], update_time, guard)
+            cell.record(losses[cell], update_time, guard, stack.mode if stack else "")
         if guard.requested:
             for cell in active:
                 cell.checkpoint_now()
@@ -134,6 +134,7 @@ def _stack(cells: list[Cell]) -> StackedUpdate | None:
         [cell.loss_module for cell in cells],
         [cell.optimizer for cell in cells],
         [cell.target_updater for cell in cells],
+        vmap=cells[0].cfg.stack_update == "vmap",
     )
 
 

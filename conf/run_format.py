@@ -27,7 +27,11 @@ from envs.uav_search import EPISODE_METRICS
 METRICS = EPISODE_METRICS
 """What every evaluation records: the env's own episode statistics (declared once there)."""
 EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
-TRAIN_COLUMNS = ("frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s")
+TRAIN_COLUMNS = (
+    "frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s", "update_mode",
+)  # fmt: skip
+"""update_mode: how the batch's updates ran (`algos.stacked.StackedUpdate.mode`: direct,
+vmap or loop; empty for non-learners, BenchMARL and rows written before it existed)."""
 CONFIG_FILE, EVAL_FILE, TRAIN_FILE, SUMMARY_FILE = (
     "config.yaml", "eval.csv", "train.csv", "summary.json",
 )  # fmt: skip

@@ -38,6 +38,7 @@ PRESENTATION_KEYS = (
     "device",
     "overwrite",
     "seeds",
+    "stack_update",
     "logger",
     "budget.checkpoint_every",
     "budget.absolute_episodes",  # a measurement after training, in summary.json only

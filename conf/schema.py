@@ -95,6 +95,9 @@ class LoggerConfig:
         check_fields(self, "logger", self.RULES)
 
 
+STACK_UPDATES = ("vmap", "loop")
+
+
 @dataclass
 class TrainConfig:
     """One cell of the benchmark: an algorithm on an env for a budget and a seed."""
@@ -119,8 +122,11 @@ class TrainConfig:
     """Compile the env's step_and_maybe_reset with torch.compile (TorchRL's
     `EnvBase.compile`) for collection and evaluation. Not bit-identical to eager (floats
     differ in the last bits), so it is a result key: see README, "Compiled env"."""
+    stack_update: str = "vmap"
+    """How seeds side by side share one update: vmap (one vmapped call) | loop (each seed's
+    loss in turn, one backward). The same maths; floats may differ in the last bits."""
     seeds: list[int] = field(default_factory=list)
-    """Train these seeds side by side in this job (one vmapped update), each in its own
+    """Train these seeds side by side in this job (one update, see stack_update), each in its own
     seed<s> folder beside the job's, as single runs would write them; empty: just `seed`."""
 
     RULES: ClassVar[dict[str, Rule]] = {
@@ -132,6 +138,7 @@ class TrainConfig:
         "overwrite": Rule("bool"),
         "compile_env": Rule("bool"),
         "seeds": Rule("int_list", low=0),
+        "stack_update": one_of(*STACK_UPDATES),
     }
 
     def validate(self) -> None:

@@ -51,6 +51,8 @@ def test_each_seed_of_a_stacked_run_matches_its_single_run(algo, tmp_path):
         assert (one / "config.yaml").read_text() == (many / "config.yaml").read_text()
         rows_one, rows_many = read_csv(one / "train.csv"), read_csv(many / "train.csv")
         assert [r["updates"] for r in rows_one] == [r["updates"] for r in rows_many]
+        assert {r["update_mode"] for r in rows_one} == {"direct"}
+        assert {r["update_mode"] for r in rows_many} == {"vmap"}
         assert int(rows_one[COMPARED_BATCHES - 1]["updates"]) == 48
         for a, b in zip(rows_one[:COMPARED_BATCHES], rows_many[:COMPARED_BATCHES], strict=True):
             assert math.isclose(float(a["loss"]), float(b["loss"]), rel_tol=1e-4), (seed, a, b)
@@ -63,6 +65,31 @@ def test_each_seed_of_a_stacked_run_matches_its_single_run(algo, tmp_path):
     # and the two seeds are not copies of each other
     losses = [read_csv(stacked[s] / "train.csv")[0]["loss"] for s in stacked]
     assert losses[0] != losses[1]
+
+
+@pytest.mark.parametrize("algo", ["dqn", "podqn"])
+def test_seeds_updated_one_after_another_train_as_the_vmapped_stack(algo, tmp_path):
+    """stack_update=loop: each seed's loss in turn, one backward. Bit-identical to vmap for
+    the feed-forward learners; for PODQN (whose vmapped ops round differently) within
+    1e-4 over the first 48 updates. Not a result key: the fingerprint is the same."""
+    runs = {}
+    for mode in ("vmap", "loop"):
+        paths = {s: tmp_path / mode / f"seed{s}" for s in (0, 1)}
+        trainer.train_seeds(compose_config(f"algo={algo}", *SMOKE, f"stack_update={mode}"), paths)
+        runs[mode] = paths
+    for seed in (0, 1):
+        rows = {mode: read_csv(paths[seed] / "train.csv") for mode, paths in runs.items()}
+        assert {r["update_mode"] for r in rows["loop"]} == {"loop"}
+        losses = {
+            mode: [float(r["loss"]) for r in mode_rows[1:]] for mode, mode_rows in rows.items()
+        }
+        if algo == "dqn":
+            assert losses["loop"] == losses["vmap"]
+        else:
+            for a, b in zip(losses["loop"][:COMPARED_BATCHES], losses["vmap"], strict=False):
+                assert math.isclose(a, b, rel_tol=1e-4), (seed, a, b)
+        summaries = [json.loads((p[seed] / "summary.json").read_text()) for p in runs.values()]
+        assert summaries[0]["fingerprint"] == summaries[1]["fingerprint"]
 
 
 def test_a_seed_trains_the_same_beside_any_other_seed(tmp_path):
