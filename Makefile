@@ -49,15 +49,15 @@ demo: $(STAMP)
 	$(PY) -m benchmarks.demo --animate
 
 bench-env: $(STAMP)
-	$(PY) -m benchmarks.env_throughput
+	$(PY) -m benchmarks.perf.env_throughput
 
 # Issue 25: env speed and memory against n and num_envs, each learner's update against n,
 # each point in its own process (peak memory), with fitted log-log exponents and a PNG.
 bench-scale: $(STAMP)
-	$(PY) -m benchmarks.scale_costs --out results/bench_scale $(ARGS)
+	$(PY) -m benchmarks.perf.scale_costs --out results/bench_scale $(ARGS)
 
 bench-train: $(STAMP)
-	$(PY) -m benchmarks.train_throughput
+	$(PY) -m benchmarks.perf.train_throughput
 
 # Where a grid's cells run: LAUNCHER=joblib (JOBS cells at once on this machine, the
 # default), submitit_local (the Slurm code path, locally), slurm (conf/hydra/launcher/

@@ -4,7 +4,7 @@ An algorithm says which network maps observations to per-UAV action values
 (`make_network`) and, where it differs from independent per-UAV DQN, how the TD target
 values the next observation (`bootstrap_value`, the target rule) and which mixer turns
 the UAVs' values into the team's (`make_mixer`). The TD loss (`algos.losses`), the update
-(`algos.stacked`) and the training loop (`algos.trainer`) do the rest identically for
+(`algos.training.stacked`) and the training loop (`algos.training.trainer`) do the rest identically for
 every algorithm, so comparisons differ only where the algorithms do.
 """
 

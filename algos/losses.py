@@ -14,7 +14,7 @@ Three pieces, each used by every run, one seed or many side by side:
 
 `TDParams` holds a learner's parameters and their target copies the TorchRL way
 (`convert_to_functional`, so `SoftUpdate` / `HardUpdate` work unchanged); its
-`forward` is the same `td_loss`. `algos.stacked.StackedUpdate` trains them.
+`forward` is the same `td_loss`. `algos.training.stacked.StackedUpdate` trains them.
 
 Why not TorchRL's DQNLoss / QMixerLoss: those evaluate o_{t+1} in a second pass seeded
 with ("next", "agents", "rnn_hidden"), which the online pass has just overwritten and

@@ -73,7 +73,7 @@ def format_table(rows: Sequence[dict[str, Any]]) -> str:
 def animate_search(out: Path, n_uavs: int, seed: int) -> tuple[Path, list[str]]:
     """Random actions beside `prior_seek` on `env=search`: one GIF, two panels, the same
     spawn and targets (evaluation episode 0 of run seed `seed`); returns (path, lines)."""
-    from algos.run_folder import atomic_write_bytes
+    from algos.training.run_folder import atomic_write_bytes
     from benchmarks.replay_run import ReplayPolicy, compose_scenario, play
     from envs.animation import SearchAnimation
 

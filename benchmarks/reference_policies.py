@@ -3,7 +3,7 @@ per scenario and n: every registry entry that does not learn.
 
     python -m benchmarks.reference_policies [--episodes 1000] [--out bench_out/reference_policies.csv]
 
-Each cell is one greedy evaluation (`algos.evaluation.evaluate`) of `--episodes`
+Each cell is one greedy evaluation (`algos.training.evaluation.evaluate`) of `--episodes`
 episodes stepped as one batch, with the same env seed for every policy (common random
 numbers: every policy meets the same spawns and target layouts). Scenarios (SPEC §6):
 `paper` (corner spawn, fixed layout), `search` (random spawn, fixed layout) and
@@ -23,11 +23,11 @@ from pathlib import Path
 import torch
 
 from algos import AlgoConfig, get_algorithm
-from algos.components import with_transforms
-from algos.evaluation import evaluate
 from algos.registry import NON_LEARNERS
-from algos.run_folder import write_csv
-from benchmarks import text_table
+from algos.training.components import with_transforms
+from algos.training.evaluation import evaluate
+from algos.training.run_folder import write_csv
+from benchmarks.report import text_table
 from benchmarl_task.scenarios import scenario_fields
 from envs import EnvConfig, UAVSearchEnv
 from envs.uav_search import EPISODE_METRICS

@@ -64,7 +64,7 @@ def write_gifs(
     """Write episodes 0..episodes-1 of `result` as `out/episode<k>.gif` (or `out/names[k]`)."""
     from tqdm.auto import tqdm
 
-    from algos.run_folder import atomic_write_bytes
+    from algos.training.run_folder import atomic_write_bytes
     from envs.animation import SearchAnimation
 
     paths = []

@@ -20,16 +20,16 @@ from omegaconf.errors import OmegaConfBaseException
 
 import conf
 from algos.base import Algorithm
-from algos.components import EVAL_SEED_OFFSET, make_env, make_policy, with_transforms
-from algos.evaluation import (
+from algos.random_policy import Random
+from algos.registry import ALGORITHMS, LEARNERS, get_algorithm
+from algos.training.components import EVAL_SEED_OFFSET, make_env, make_policy, with_transforms
+from algos.training.evaluation import (
     episode_observations,
     episode_states,
     episode_stats,
     greedy_rollout,
 )
-from algos.random_policy import Random
-from algos.registry import ALGORITHMS, LEARNERS, get_algorithm
-from algos.run_folder import RunFolder
+from algos.training.run_folder import RunFolder
 from conf.run_identity import fingerprint
 from conf.schema import BudgetConfig, LoggerConfig, TrainConfig, register_configs
 from envs.animation import EpisodeTrace, trace_from_states

@@ -7,7 +7,7 @@
 Each cell writes to <out_dir>/<budget>/<scenario>/<algo>/n<n_uavs>/seed<seed>/ (each of
 the first three levels with its section's other overrides as "@k=v,..."); a finished cell
 is skipped on re-launch and an interrupted one resumes from its checkpoint. `seeds=[..]`
-trains several seeds side by side in one job (`algos.trainer.train_seeds`: one vmapped
+trains several seeds side by side in one job (`algos.training.trainer.train_seeds`: one vmapped
 update for all of them), into sibling seed<s> folders that single runs would write.
 
 A refused config (a bad value, a run folder of another config, a corrupt or busy run
@@ -40,7 +40,7 @@ register_configs(ALGORITHMS)
 
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float:
-    from algos.run_folder import CorruptRunFolder, RunConfigMismatch, RunFolderBusy
+    from algos.training.run_folder import CorruptRunFolder, RunConfigMismatch, RunFolderBusy
 
     try:
         return run_job(cfg)
@@ -52,8 +52,8 @@ def main(cfg: DictConfig) -> float:
 
 
 def run_job(cfg: DictConfig) -> float:
-    from algos.run_folder import RunFolder
-    from algos.trainer import train, train_seeds  # heavy imports after Hydra validated cfg
+    from algos.training.run_folder import RunFolder
+    from algos.training.trainer import train, train_seeds  # heavy imports after Hydra validated cfg
 
     typed = OmegaConf.to_object(cfg)
     job_dir = Path(HydraConfig.get().runtime.output_dir)

@@ -34,7 +34,7 @@ import optuna
 import yaml
 
 from algos.registry import LEARNERS
-from algos.run_folder import atomic_write_text
+from algos.training.run_folder import atomic_write_text
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = tuple(sorted(path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")))

@@ -8,8 +8,8 @@ BenchMARL 1.5.2 needs torchrl < 0.12, so it cannot share the main venv (torchrl 
 Modules:
     scenarios   conf/env/<name>.yaml -> EnvConfig fields, with a plain YAML loader
     task        the BenchMARL `Task` / `TaskClass` for `UAVSearchEnv`
-    evaluation  our greedy evaluation protocol (a copy of `algos.evaluation`, tested equal)
-    outputs     the run-folder format of `algos.run_folder`, written without importing it
+    evaluation  our greedy evaluation protocol (a copy of `algos.training.evaluation`, tested equal)
+    outputs     the run-folder format of `algos.training.run_folder`, written without importing it
     run         the CLI: train one BenchMARL experiment, evaluate it our way, write the folder
 
 This package is not named `benchmarl` on purpose: run from the repository root, such a

@@ -1,6 +1,6 @@
 """Our greedy evaluation protocol (SPEC §4), for BenchMARL policies.
 
-`evaluate` is `algos.evaluation.evaluate` verbatim: that module cannot be imported from
+`evaluate` is `algos.training.evaluation.evaluate` verbatim: that module cannot be imported from
 the BenchMARL venv (importing `algos` pulls in the main stack's torchrl 0.15 API), and
 tests/test_benchmarl.py checks that the two give identical numbers. The protocol: the
 evaluation env holds `EVAL_EPISODES` episodes, one per batch row, and is reseeded with
@@ -17,7 +17,7 @@ from torchrl.envs import EnvBase, ExplorationType, set_exploration_type
 
 from envs.uav_search import EPISODE_METRICS  # the env's own metric list (torchrl-version free)
 
-EVAL_SEED_OFFSET = 1_000_003  # algos.components.EVAL_SEED_OFFSET
+EVAL_SEED_OFFSET = 1_000_003  # algos.training.components.EVAL_SEED_OFFSET
 EVAL_EPISODES = 20  # every budget of conf/budget evaluates on 20 episodes
 
 

@@ -4,7 +4,7 @@ BenchMARL venv, where `algos` cannot be imported. A run folder `<sweep>/<scenari
     config.yaml    what was run: env, BenchMARL algorithm, model and experiment configs
     eval.csv       EVAL_COLUMNS, one row per evaluation of our protocol, from frame 0
     train.csv      TRAIN_COLUMNS, one row per BenchMARL iteration (NaN where n/a)
-    summary.json   every field `benchmarks.sweep_runs` requires, status "finished" last
+    summary.json   every field `benchmarks.report.sweep_runs` requires, status "finished" last
 
 Every file is written to a temporary sibling and renamed (`conf.run_format`). The
 fingerprint is `conf.run_identity.fingerprint` (plain Python, importable anywhere).
@@ -70,7 +70,7 @@ class RunFolder:
         return finished_summary(self.path)
 
     def claim(self, config: dict[str, Any], overwrite: bool = False) -> Path | None:
-        """Make this folder the home of a run of `config`, as `algos.run_folder` does.
+        """Make this folder the home of a run of `config`, as `algos.training.run_folder` does.
 
         A folder with another config raises `RunConfigMismatch`, or with `overwrite` is
         renamed to `<name>.replaced-<time>` (returned); nothing is ever deleted. A folder

@@ -4,7 +4,7 @@
         --n-uavs 3 --seed 0 --frames 20000 --out runs/benchmarl
 
 writes `<out>/<scenario>/benchmarl_<algorithm>/n<k>/seed<s>/` in the run-folder format of
-`algos.run_folder` (see `benchmarl_task.outputs`), so `benchmarks.report <out>` (main venv)
+`algos.training.run_folder` (see `benchmarl_task.outputs`), so `benchmarks.report <out>` (main venv)
 tables and plots it beside our algorithms. The experiment is BenchMARL's own
 (`Experiment.run()`: its collector, losses, optimisers, exploration schedule), built
 from BenchMARL's default YAML configs (algorithm, MLP model, base experiment) with:

@@ -1,7 +1,7 @@
-"""The run-folder format both runners write: the trainer (`algos.run_folder`) and the
+"""The run-folder format both runners write: the trainer (`algos.training.run_folder`) and the
 BenchMARL runner (`benchmarl_task.outputs`, in its own venv, where `algos` cannot be
 imported). One definition of the columns, the atomic write and the summary's picks, so
-the two cannot drift apart; the report (`benchmarks.sweep_runs`) reads what they write.
+the two cannot drift apart; the report (`benchmarks.report.sweep_runs`) reads what they write.
 
     config.yaml    what was run
     eval.csv       EVAL_COLUMNS, one row per evaluation, from frame 0
@@ -30,7 +30,7 @@ EVAL_COLUMNS = ("frames", "episodes", "updates", "wall_time_s", *METRICS)
 TRAIN_COLUMNS = (
     "frames", "updates", "loss", "epsilon", "frames_per_s", "updates_per_s", "update_mode",
 )  # fmt: skip
-"""update_mode: how the batch's updates ran (`algos.stacked.StackedUpdate.mode`: direct,
+"""update_mode: how the batch's updates ran (`algos.training.stacked.StackedUpdate.mode`: direct,
 vmap or loop; empty for non-learners, BenchMARL and rows written before it existed)."""
 CONFIG_FILE, EVAL_FILE, TRAIN_FILE, SUMMARY_FILE = (
     "config.yaml", "eval.csv", "train.csv", "summary.json",

@@ -18,12 +18,12 @@ from torch import nn
 from torchrl.data import RandomSampler, SliceSampler
 from torchrl.modules import set_recurrent_mode
 
-from algos import components
 from algos.losses import TDParams, batch_tensors
 from algos.networks import Conv1dFeatures, DuelingHead, recurrent_qnet
 from algos.podqn import ABLATIONS, PODQN, PODQNConfig, ablation_labels, ablation_overrides
-from algos.stacked import StackedUpdate
-from benchmarks.paper_numbers import display_name
+from algos.training import components
+from algos.training.stacked import StackedUpdate
+from benchmarks.report.paper_numbers import display_name
 from conf.checks import ConfigValueError
 from conf.run_identity import folder_variant
 from envs import UAVSearchEnv
@@ -177,7 +177,7 @@ def test_the_vmapped_loss_of_each_ablation_equals_its_loss_module(override):
 
 def test_a_non_recurrent_podqn_trains_stacked_as_its_single_runs(tmp_path):
     """End to end through the Hydra config: single runs and `train_seeds` agree."""
-    from algos import trainer
+    from algos.training import trainer
 
     overrides = ["algo=podqn", *SMOKE, "algo.recurrent=false"]
     single = trainer.train(compose_config(*overrides, "seed=1"), tmp_path / "single")
@@ -204,7 +204,7 @@ def test_each_ablation_has_its_own_folder_label_and_display_name(override):
 
 
 def test_the_ablations_of_one_entry_are_drawn_apart():
-    from benchmarks.plots import algo_style
+    from benchmarks.report.plots import algo_style
 
     labels = list(ablation_labels())  # as a report lists them: consecutive rows
     styles = [algo_style(label, index) for index, label in enumerate(labels, start=6)]

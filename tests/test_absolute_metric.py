@@ -1,4 +1,4 @@
-"""The absolute metric (benchmarks.absolute_metric) on real smoke runs of the trainer."""
+"""The absolute metric (benchmarks.report.absolute_metric) on real smoke runs of the trainer."""
 
 from __future__ import annotations
 
@@ -9,9 +9,9 @@ import pandas as pd
 import pytest
 import torch
 
-from algos import components, trainer
-from benchmarks import absolute_metric, marl_eval
-from benchmarks.report import build_report
+from algos.training import components, trainer
+from benchmarks.report import absolute_metric, marl_eval
+from benchmarks.report.build import build_report
 from tests.conftest import compose_config
 
 REPS = 100

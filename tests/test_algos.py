@@ -14,10 +14,10 @@ from torchrl.modules import set_recurrent_mode
 from torchrl.objectives import HardUpdate, SoftUpdate
 
 from algos import ALGORITHMS, get_algorithm
-from algos.components import first_episodes, with_transforms
 from algos.losses import TDParams
 from algos.networks import Conv1dFeatures, DuelingHead
 from algos.registry import LEARNERS
+from algos.training.components import first_episodes, with_transforms
 from envs import UAVSearchEnv
 
 ACTION_VALUE = ("agents", "action_value")
@@ -67,7 +67,7 @@ def test_an_eighth_algorithm_is_one_class_away(monkeypatch):
     """Registering an entry is enough for the Hydra group, the report and the plots."""
     from algos import registry
     from algos.dqn import DQN
-    from benchmarks import paper_numbers, plots
+    from benchmarks.report import paper_numbers, plots
     from tests.conftest import compose_config
 
     class WideDQN(DQN):

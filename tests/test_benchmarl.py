@@ -21,10 +21,10 @@ from tensordict.nn import TensorDictModule
 from torchrl.envs import Compose, TransformedEnv
 from torchrl.envs.utils import check_env_specs
 
-from algos import run_folder
-from algos.components import EVAL_SEED_OFFSET
-from algos.evaluation import evaluate as our_evaluate
-from benchmarks.sweep_runs import FinishedRun, RunKey, load_run
+from algos.training import run_folder
+from algos.training.components import EVAL_SEED_OFFSET
+from algos.training.evaluation import evaluate as our_evaluate
+from benchmarks.report.sweep_runs import FinishedRun, RunKey, load_run
 from benchmarl_task import evaluation, outputs
 from benchmarl_task.scenarios import env_config, scenario_names
 from envs import UAVSearchEnv
@@ -149,7 +149,7 @@ def test_runner_writes_a_run_folder_our_report_reads(algorithm, tmp_path):
     train_csv = (tmp_path / key.name / "train.csv").read_text().splitlines()
     assert train_csv[0] == ",".join(run_folder.TRAIN_COLUMNS) and len(train_csv) == 2
 
-    from benchmarks.report import build_report
+    from benchmarks.report.build import build_report
 
     report = build_report(tmp_path, algos=[key.algo], n_uavs=[3])
     assert report.results["algo"].tolist() == [key.algo]

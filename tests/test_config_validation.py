@@ -132,7 +132,7 @@ def test_an_epsilon_that_would_grow_fails_naming_both_ends():
 )
 def test_the_issues_examples_fail_before_training(section, field, value, tmp_path):
     """`budget.total_frames=-5` used to "finish" with 0 frames; now it fails up front."""
-    import algos.trainer as trainer
+    import algos.training.trainer as trainer
     from tests.conftest import compose_config
 
     cfg = compose_config("algo=dqn", "budget=smoke")

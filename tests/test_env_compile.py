@@ -19,11 +19,11 @@ from tensordict import TensorDictBase
 from torch._dynamo.utils import counters
 from torchrl.envs import TransformedEnv
 
-from algos import trainer
 from algos.base import AlgoConfig
-from algos.components import ENV_COMPILE, with_transforms
-from algos.evaluation import greedy_rollout
 from algos.registry import get_algorithm
+from algos.training import trainer
+from algos.training.components import ENV_COMPILE, with_transforms
+from algos.training.evaluation import greedy_rollout
 from conf.run_identity import fingerprint, folder_variant
 from envs import UAVSearchEnv
 from tests.conftest import compose_config

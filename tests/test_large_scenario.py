@@ -10,7 +10,7 @@ import pytest
 import torch
 from hydra import compose, initialize_config_dir
 
-import algos.trainer as trainer
+import algos.training.trainer as trainer
 from algos import ALGORITHMS, AlgoConfig, get_algorithm
 from algos.prior_clusters import SEEK_RADIUS, cluster_plan, ring, single_linkage
 from envs import EnvConfig, UAVSearchEnv

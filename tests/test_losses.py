@@ -17,11 +17,12 @@ from torch import nn
 from torchrl.data import LazyTensorStorage, SliceSampler, TensorDictReplayBuffer
 from torchrl.objectives import HardUpdate
 
-from algos import LearnerConfig, components, get_algorithm, losses
-from algos.components import replay_episodes, with_transforms
+from algos import LearnerConfig, get_algorithm, losses
 from algos.dqn import DQN
 from algos.losses import TEAM_VALUE_KEY, TDParams, batch_tensors
-from algos.stacked import StackedUpdate
+from algos.training import components
+from algos.training.components import replay_episodes, with_transforms
+from algos.training.stacked import StackedUpdate
 from envs import UAVSearchEnv
 
 OBS = ("agents", "observation")

@@ -17,14 +17,14 @@ from hypothesis import strategies as st
 from tensordict import TensorDict
 
 from algos import AlgoConfig, get_algorithm
-from algos.components import with_transforms
-from algos.evaluation import evaluate
 from algos.references import TURN_LEFT, TURN_RIGHT
 from algos.registry import ALGORITHMS, CEILINGS, NON_LEARNERS, REFERENCES
+from algos.training.components import with_transforms
+from algos.training.evaluation import evaluate
 from benchmarks import reference_policies
-from benchmarks.paper_numbers import display_name
-from benchmarks.plots import algo_style
-from benchmarks.report import build_report, normalisers
+from benchmarks.report.build import build_report, normalisers
+from benchmarks.report.paper_numbers import display_name
+from benchmarks.report.plots import algo_style
 from envs import UAVSearchEnv
 from envs.dynamics import state_target_positions
 from tests.test_report import REPS, make_run

@@ -20,7 +20,8 @@ import torch
 from matplotlib.image import imread
 from pettingzoo.test import parallel_api_test, parallel_seed_test
 
-from benchmarks import demo, env_throughput
+from benchmarks import demo
+from benchmarks.perf import env_throughput
 from envs import UAVSearchEnv, UAVSearchParallelEnv
 from envs.config import OBS_PRESETS
 from envs.pettingzoo_env import EPISODE_STAT_KEYS

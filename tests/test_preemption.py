@@ -14,9 +14,9 @@ from pathlib import Path
 import pytest
 import torch
 
-import algos.cell as cell_module
-import algos.trainer as trainer
-from algos.preemption import Preempted, PreemptionGuard, preemption_signals
+import algos.training.cell as cell_module
+import algos.training.trainer as trainer
+from algos.training.preemption import Preempted, PreemptionGuard, preemption_signals
 from tests.conftest import compose_config
 from tests.test_train import metrics_only, read_csv
 

@@ -16,8 +16,6 @@ import torch
 from tensordict import TensorDict
 
 from algos import AlgoConfig, get_algorithm
-from algos.components import with_transforms
-from algos.evaluation import evaluate
 from algos.references import (
     KEEP,
     START_KEY,
@@ -29,6 +27,8 @@ from algos.references import (
     steer,
     turning_radius,
 )
+from algos.training.components import with_transforms
+from algos.training.evaluation import evaluate
 from envs import EnvConfig, UAVSearchEnv
 
 REFERENCES = ("keep_yaw", "prior_seek", "lawnmower")
@@ -264,7 +264,7 @@ def test_lawnmower_memory_is_carried_and_reset_at_episode_start():
 
 
 def test_lawnmower_memory_survives_the_trainers_collector():
-    from algos.components import make_collector
+    from algos.training.components import make_collector
 
     algo, env = build("lawnmower", num_envs=4, n_uavs=3, spawn="random")
     collector = make_collector(env, algo.make_actor(), 4 * 50, 2, "cpu")

@@ -14,9 +14,9 @@ import pytest
 import torch
 
 from algos import AlgoConfig, get_algorithm
-from algos.components import with_transforms
-from algos.evaluation import episode_stats, greedy_rollout
 from algos.references import detour_goal
+from algos.training.components import with_transforms
+from algos.training.evaluation import episode_stats, greedy_rollout
 from benchmarks import reference_policies
 from benchmarl_task.scenarios import env_config
 from envs import UAVSearchEnv

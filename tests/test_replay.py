@@ -22,11 +22,11 @@ import torch
 from PIL import Image
 from torchrl.envs import ExplorationType, set_exploration_type
 
-import algos.trainer as trainer
-from algos import components
-from algos.evaluation import evaluate
+import algos.training.trainer as trainer
 from algos.registry import get_algorithm
-from algos.training_log import TrainingLogger, make_logger
+from algos.training import components
+from algos.training.evaluation import evaluate
+from algos.training.training_log import TrainingLogger, make_logger
 from benchmarks import demo, replay
 from benchmarks.replay_run import ReplayError, load_run, play
 from tests.conftest import compose_config
@@ -215,7 +215,7 @@ def test_csv_and_tensorboard_loggers_take_no_video(tmp_path):
 
 
 def test_report_animates_the_first_seed_of_each_algorithm(tmp_path, dqn_run, capsys):
-    from benchmarks import report
+    from benchmarks.report import build as report
 
     sweep = tmp_path / "sweep"
     for seed in (1, 0):

@@ -1,4 +1,4 @@
-"""The sweep report (benchmarks.report, benchmarks.plots) on fabricated run folders."""
+"""The sweep report (benchmarks.report, benchmarks.report.plots) on fabricated run folders."""
 
 from __future__ import annotations
 
@@ -15,10 +15,11 @@ from hypothesis import strategies as st
 from matplotlib.figure import Figure
 
 from algos.registry import ALGORITHMS
-from benchmarks import plots, report, statistics, table4
-from benchmarks.paper_numbers import ALGOS, N_UAVS, TABLE4
-from benchmarks.report import build_report, main
-from benchmarks.sweep_runs import CorruptRunError
+from benchmarks.report import build as report
+from benchmarks.report import plots, statistics, table4
+from benchmarks.report.build import build_report, main
+from benchmarks.report.paper_numbers import ALGOS, N_UAVS, TABLE4
+from benchmarks.report.sweep_runs import CorruptRunError
 
 EVAL_FRAMES = tuple(range(0, 10_001, 1_000))
 REPS = 200  # bootstrap resamples: enough to test the plumbing, fast on two cores

@@ -15,11 +15,11 @@ from pathlib import Path
 import pytest
 import torch
 
-import algos.cell as cell_module
-import algos.trainer as trainer
-from algos.run_folder import CorruptRunFolder, RunConfigMismatch, RunFolder, RunFolderBusy
-from benchmarks.report import ReportError, build_report
-from benchmarks.sweep_runs import CorruptRunError, RunKey, load_run
+import algos.training.cell as cell_module
+import algos.training.trainer as trainer
+from algos.training.run_folder import CorruptRunFolder, RunConfigMismatch, RunFolder, RunFolderBusy
+from benchmarks.report.build import ReportError, build_report
+from benchmarks.report.sweep_runs import CorruptRunError, RunKey, load_run
 from conf import run_format
 from conf.checks import ConfigValueError
 from conf.resources import ResourceError, check_memory, estimate_memory

@@ -6,7 +6,7 @@ import math
 
 import pytest
 
-from benchmarks import scale_costs
+from benchmarks.perf import scale_costs
 
 
 def test_the_exponent_is_the_log_log_slope():

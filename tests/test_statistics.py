@@ -1,5 +1,5 @@
-"""Statistics over seeds (benchmarks.statistics, benchmarks.aggregate) against rliable
-called directly on the same scores, and the marl-eval JSON export (benchmarks.marl_eval)."""
+"""Statistics over seeds (benchmarks.report.statistics, benchmarks.report.aggregate) against rliable
+called directly on the same scores, and the marl-eval JSON export (benchmarks.report.marl_eval)."""
 
 from __future__ import annotations
 
@@ -10,9 +10,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from benchmarks import aggregate, marl_eval, statistics, table4
-from benchmarks.report import build_report
-from benchmarks.sweep_runs import discover_runs
+from benchmarks.report import aggregate, marl_eval, statistics, table4
+from benchmarks.report.build import build_report
+from benchmarks.report.sweep_runs import discover_runs
 from tests.test_report import learning_curve, make_run
 
 REPS = 300

@@ -15,12 +15,13 @@ import yaml
 from hydra.errors import ConfigCompositionException
 from omegaconf.errors import ConfigKeyError, ValidationError
 
-import algos.cell as cell_module
-import algos.trainer as trainer
-from algos import ALGORITHMS, components, get_algorithm
-from algos.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS, RunConfigMismatch
-from benchmarks.report import build_report
-from benchmarks.sweep_runs import SUMMARY_FIELDS, FailedRun, RunKey, load_run
+import algos.training.cell as cell_module
+import algos.training.trainer as trainer
+from algos import ALGORITHMS, get_algorithm
+from algos.training import components
+from algos.training.run_folder import EVAL_COLUMNS, TRAIN_COLUMNS, RunConfigMismatch
+from benchmarks.report.build import build_report
+from benchmarks.report.sweep_runs import SUMMARY_FIELDS, FailedRun, RunKey, load_run
 from tests.conftest import compose_config
 from tests.test_report import make_run
 

@@ -1,4 +1,4 @@
-"""Seeds side by side (`algos.trainer.train_seeds`): the same runs as single runs, no
+"""Seeds side by side (`algos.training.trainer.train_seeds`): the same runs as single runs, no
 cross-talk between seeds, resumable, and the vmapped update equals the loss modules'."""
 
 from __future__ import annotations
@@ -13,13 +13,13 @@ from pathlib import Path
 import pytest
 import torch
 
-import algos.cell as cell_module
-import algos.trainer as trainer
-from algos import components
+import algos.training.cell as cell_module
+import algos.training.trainer as trainer
 from algos.losses import batch_tensors, gru_sequence
-from algos.preemption import Preempted
 from algos.registry import LEARNERS, get_algorithm
-from algos.stacked import StackedUpdate
+from algos.training import components
+from algos.training.preemption import Preempted
+from algos.training.stacked import StackedUpdate
 from tests.conftest import compose_config
 
 # smoke budget: 4 batches of 8 episodes, learning from the first; 2 updates per episode

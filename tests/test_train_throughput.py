@@ -9,12 +9,12 @@ import math
 import pytest
 import torch
 
-from algos import components
 from algos.losses import batch_tensors
 from algos.registry import get_algorithm
-from algos.stacked import StackedUpdate
-from benchmarks import train_throughput
-from benchmarks.update_reference import ReferenceUpdate, TensorReplay
+from algos.training import components
+from algos.training.stacked import StackedUpdate
+from benchmarks.perf import train_throughput
+from benchmarks.perf.update_reference import ReferenceUpdate, TensorReplay
 from tests.conftest import compose_config
 
 RATES = ("frames_per_s", "updates_per_s", "ref_updates_per_s", "s_per_1k_episodes")

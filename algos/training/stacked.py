@@ -2,7 +2,7 @@
 parameters stacked on a leading seed dim (SPEC §7 "seeds side by side", issue 9).
 
 Every run trains here, one seed (S = 1) or many. Each seed keeps its own parameter
-holder, optimizer and target updater (`algos.components.make_learner` builds them);
+holder, optimizer and target updater (`algos.training.components.make_learner` builds them);
 `StackedUpdate` copies their parameters, target parameters and Adam state into stacked
 tensors, trains those, and `export`s seed s's slice back, so checkpoints, evaluation and
 collection are a single run's.

@@ -17,8 +17,8 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
-from benchmarks import statistics
-from benchmarks.paper_numbers import display_name
+from benchmarks.report import statistics
+from benchmarks.report.paper_numbers import display_name
 
 ALL = "all"
 COLUMNS = (

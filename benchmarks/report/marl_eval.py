@@ -25,8 +25,8 @@ import re
 from collections.abc import Mapping, Sequence
 from typing import Any
 
-from algos.run_folder import METRICS
-from benchmarks.sweep_runs import FinishedRun, RunKey
+from algos.training.run_folder import METRICS
+from benchmarks.report.sweep_runs import FinishedRun, RunKey
 
 FILE_NAME = "marl_eval.json"
 ENV_NAME = "uav_search"

@@ -3,7 +3,7 @@
 Each curve is the mean over seeds of the greedy evaluation (eval.csv) against
 environment frames. Seeds are aligned on the union of their evaluation frames, linearly
 interpolated, over the frame range every seed covers (no extrapolation). The shaded band
-is a 95% bootstrap CI of the mean at each frame (rliable, `benchmarks.statistics`) with 3
+is a 95% bootstrap CI of the mean at each frame (rliable, `benchmarks.report.statistics`) with 3
 or more seeds, the min-max over seeds with 2, and absent with 1; the figure's caption
 says which bands it shows.
 
@@ -32,8 +32,8 @@ from matplotlib.lines import Line2D
 from matplotlib.ticker import EngFormatter
 
 from algos.registry import ALGORITHMS, base_name
-from benchmarks import statistics
-from benchmarks.paper_numbers import display_name
+from benchmarks.report import statistics
+from benchmarks.report.paper_numbers import display_name
 
 DPI = 150
 FIG9_SIZE_IN = (11.0, 11.5)

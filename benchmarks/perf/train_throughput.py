@@ -1,11 +1,11 @@
 """Training throughput: collection frames/s and gradient updates/s of every algorithm,
 each learner's update beside a minimal plain-PyTorch update of the same shapes.
 
-    python -m benchmarks.train_throughput [--algos dqn,podqn] [--n-uavs 3,5] [--threads 1 2]
+    python -m benchmarks.perf.train_throughput [--algos dqn,podqn] [--n-uavs 3,5] [--threads 1 2]
         [--updates 20] [--batches 3] [--profile] [--quick] [--out bench_out/train_throughput.csv]
 
 For each (algorithm, n_uavs) cell, with the default budget and the paper env, the
-pieces are built by the trainer's own helpers (`algos.components`: make_env,
+pieces are built by the trainer's own helpers (`algos.training.components`: make_env,
 with_transforms, make_policy, make_replay_buffer, make_learner, make_collector,
 replay_episodes), so what is timed is what `train()` runs:
 
@@ -14,9 +14,9 @@ replay_episodes), so what is timed is what `train()` runs:
   the trainer's `collect_time`: the collector's next batch plus cutting it to the
   replay keys. Every batch goes into the replay buffer;
 - updates: on that filled buffer, 3 warm-up then `--updates` timed calls of
-  `components.update` (sample, then the one-seed update of `algos.stacked`: loss,
+  `components.update` (sample, then the one-seed update of `algos.training.stacked`: loss,
   backward, clip, Adam step, target rule), as in the training loop;
-- the reference (`benchmarks.update_reference`): the same update in plain PyTorch on
+- the reference (`benchmarks.perf.update_reference`): the same update in plain PyTorch on
   copies of the learner's own modules and weights, sampling from the buffer's data
   pre-built as tensors. Both include sampling, so `real/ref` compares whole updates;
   the sampling alone is timed too (`components.sample_batch` vs the reference's index),
@@ -29,7 +29,7 @@ replay_episodes), so what is timed is what `train()` runs:
   thread count, measured in the same run: `of_gemm_peak` says how close an update
   comes to what the hardware gives a dense matmul (the small GRU matmuls of a
   recurrent update cannot reach it; the bound a faster update would hit);
-- seeds side by side (`--seeds S`, default 5): `algos.stacked.StackedUpdate` over S
+- seeds side by side (`--seeds S`, default 5): `algos.training.stacked.StackedUpdate` over S
   copies of the learner, each with its own sample (what `train_seeds` runs per update);
   `stacked_updates_per_s` is per seed, and `stacked_speedup` is S real updates' time
   over one stacked update's (above 1: training the S seeds together beats one by one);
@@ -66,16 +66,16 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from torch.utils.flop_counter import FlopCounterMode
 
-from algos import components
 from algos.losses import batch_tensors
 from algos.registry import ALGORITHMS, get_algorithm
-from algos.run_folder import write_csv
-from algos.stacked import StackedUpdate
-from benchmarks import text_table
-from benchmarks.update_reference import ReferenceUpdate, TensorReplay
+from algos.training import components
+from algos.training.run_folder import write_csv
+from algos.training.stacked import StackedUpdate
+from benchmarks.perf.update_reference import ReferenceUpdate, TensorReplay
+from benchmarks.report import text_table
 from conf.schema import register_configs
 
-CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
+CONF_DIR = Path(__file__).resolve().parents[2] / "conf"
 WARMUP_UPDATES = 3
 WARMUP_BATCHES = 1
 FULL = {"algos": tuple(ALGORITHMS), "n_uavs": (3, 5), "updates": 20, "batches": 3, "seeds": 5}

@@ -3,7 +3,7 @@
 A sweep folder (`<out_dir>/<budget>`) holds `<scenario>/<algo>/n<k>/seed<s>/` run
 folders, where the scenario and algorithm levels may carry a variant suffix
 (`dqn@algo.lr=0.001`; see `conf/run_identity.py`). The run-folder format is the
-trainer's (`algos.run_folder`); a folder that does not follow it raises
+trainer's (`algos.training.run_folder`); a folder that does not follow it raises
 `CorruptRunError` naming the folder and what is wrong. A metric that a run folder
 predates reads as NaN, not as corruption; `targets_found` is required.
 """
@@ -21,7 +21,7 @@ import numpy as np
 import pandas as pd
 
 from algos.registry import base_name
-from algos.run_folder import EVAL_COLUMNS, METRICS, RunFolder
+from algos.training.run_folder import EVAL_COLUMNS, METRICS, RunFolder
 
 REQUIRED_VERSIONS = ("torch", "torchrl", "tensordict")
 _NUMBER = (int, float)

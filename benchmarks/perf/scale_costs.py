@@ -1,7 +1,7 @@
 """How every cost grows with the swarm (issue 25): env speed and memory against n and
 num_envs, each learner's update time and memory against n, with fitted exponents.
 
-    python -m benchmarks.scale_costs [--n-uavs 3 5 10 20 50 100] [--num-envs 1 16 256 1024 4096]
+    python -m benchmarks.perf.scale_costs [--n-uavs 3 5 10 20 50 100] [--num-envs 1 16 256 1024 4096]
         [--env-num-envs 256] [--env-n-uavs 10] [--algos dqn,...] [--threads 1] [--quick]
         [--out results/bench_scale]
 
@@ -12,7 +12,7 @@ The parent runs the points one after another and collects the JSON line each pri
 
 - env: `step_and_maybe_reset` of the eager `UAVSearchEnv` (env=paper, corner spawn: the
   only spawn that places 100 UAVs on a 50 x 50 map) with uniform random actions, the
-  fastest of REPEATS chunks as in `benchmarks.env_throughput`; `us_per_step` is one
+  fastest of REPEATS chunks as in `benchmarks.perf.env_throughput`; `us_per_step` is one
   batched step's wall time, `env_steps_per_s` = num_envs / that time;
 - update: one learner's `components.update` (sample, loss, backward, clip, Adam step)
   plus its target step, as the trainer runs it, at the default budget on env=paper with n
@@ -76,7 +76,7 @@ def _rss_mib() -> float:
 
 
 def env_point(n_uavs: int, num_envs: int, min_time: float, seed: int) -> dict:
-    from benchmarks.env_throughput import random_action_pool, time_loop, torchrl_stepper
+    from benchmarks.perf.env_throughput import random_action_pool, time_loop, torchrl_stepper
     from envs import EnvConfig, UAVSearchEnv
 
     baseline = _rss_mib()
@@ -98,9 +98,10 @@ def env_point(n_uavs: int, num_envs: int, min_time: float, seed: int) -> dict:
 def update_point(algo_name: str, n_uavs: int, n_updates: int, seed: int) -> dict:
     import torch
 
-    from algos import components, get_algorithm
-    from algos.stacked import StackedUpdate
-    from benchmarks.train_throughput import compose_config
+    from algos import get_algorithm
+    from algos.training import components
+    from algos.training.stacked import StackedUpdate
+    from benchmarks.perf.train_throughput import compose_config
 
     baseline = _rss_mib()
     # The replay buffer holds just the episodes collected here: at the default 3000
@@ -150,7 +151,7 @@ def run_point(arguments: list[str], threads: int) -> dict:
     command = [
         sys.executable,
         "-m",
-        "benchmarks.scale_costs",
+        "benchmarks.perf.scale_costs",
         "--threads",
         str(threads),
         *arguments,
@@ -256,7 +257,9 @@ def sweep(args) -> tuple[list[dict], list[dict], list[dict]]:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m benchmarks.scale_costs", description=__doc__)
+    parser = argparse.ArgumentParser(
+        prog="python -m benchmarks.perf.scale_costs", description=__doc__
+    )
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
     parser.add_argument("--point", choices=("env", "update"), help=argparse.SUPPRESS)
     parser.add_argument("--n", type=int, help=argparse.SUPPRESS)
@@ -295,8 +298,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         args.n_uavs, args.num_envs, args.env_num_envs, args.env_n_uavs = [3, 5], [1, 8], 8, 3
         args.algos, args.updates, args.min_time = args.algos or ["dqn"], 2, 0.05
 
-    from algos.run_folder import write_csv
-    from benchmarks import text_table
+    from algos.training.run_folder import write_csv
+    from benchmarks.report import text_table
 
     started = time.perf_counter()
     env_rows, update_rows, exponents = sweep(args)

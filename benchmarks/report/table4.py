@@ -4,8 +4,8 @@
 per algorithm label. `evaluation` says which number of each run the statistics are over:
 `last` (the run's score: the mean of its last K evaluations), `final` (its single final
 evaluation, what the paper reports), `best` (its best evaluation: optimistic, selected on
-the evaluation episodes) or `absolute` (see `benchmarks.absolute_metric`; empty unless
-the report was asked for it). Statistics over seeds come from `benchmarks.statistics`.
+the evaluation episodes) or `absolute` (see `benchmarks.report.absolute_metric`; empty unless
+the report was asked for it). Statistics over seeds come from `benchmarks.report.statistics`.
 """
 
 from __future__ import annotations
@@ -16,9 +16,14 @@ from typing import Any
 import pandas as pd
 
 from algos.registry import CEILINGS, base_name
-from algos.run_folder import METRICS
-from benchmarks import statistics
-from benchmarks.paper_numbers import COMPARABILITY_NOTE, PAPER_SCENARIO, display_name, paper_value
+from algos.training.run_folder import METRICS
+from benchmarks.report import statistics
+from benchmarks.report.paper_numbers import (
+    COMPARABILITY_NOTE,
+    PAPER_SCENARIO,
+    display_name,
+    paper_value,
+)
 
 NORMALISED = "normalised_score"
 TABLE_METRICS = (NORMALISED, *METRICS)

@@ -1,6 +1,6 @@
 """What a finished cell reports: its summary.json.
 
-`algos.cell.Cell.finish` writes it once training is over (with the absolute metric
+`algos.training.cell.Cell.finish` writes it once training is over (with the absolute metric
 under "absolute"); `make_summary` also writes a failed run's summary (`Cell.fail`),
 which keeps every key a finished one has.
 """
@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from algos.run_folder import machine, versions
+from algos.training.run_folder import machine, versions
 from conf.run_format import summary_metrics
 
 

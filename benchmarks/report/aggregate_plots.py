@@ -9,7 +9,7 @@
   stratified-bootstrap band (each run's curve normalised with its cell's random and best
   reference scores; seeds aligned as in Figure 9).
 
-Styles are `benchmarks.plots`' (reference policies dashed); 0 (random) and 1 (the best
+Styles are `benchmarks.report.plots`' (reference policies dashed); 0 (random) and 1 (the best
 reference) are drawn as thin grey dashed lines.
 """
 
@@ -23,10 +23,10 @@ from matplotlib.artist import Artist
 from matplotlib.axes import Axes
 from matplotlib.figure import Figure
 
-from benchmarks import statistics
-from benchmarks.aggregate import ALL, scope_tasks, scopes_of, task_scores
-from benchmarks.paper_numbers import display_name
-from benchmarks.plots import (
+from benchmarks.report import statistics
+from benchmarks.report.aggregate import ALL, scope_tasks, scopes_of, task_scores
+from benchmarks.report.paper_numbers import display_name
+from benchmarks.report.plots import (
     BAND_ALPHA,
     OKABE_ITO,
     algo_style,
@@ -37,7 +37,7 @@ from benchmarks.plots import (
     style_axes,
     suptitle,
 )
-from benchmarks.sweep_runs import FinishedRun
+from benchmarks.report.sweep_runs import FinishedRun
 
 PANEL_SIZE_IN = (5.6, 4.4)
 PROFILE_POINTS = 101

@@ -14,7 +14,7 @@ A run measures it itself at its end (`budget.absolute_episodes` greedy episodes,
 carries it without the checkpoints: `summary_absolute` reads it, and `measure_all` only
 re-evaluates the runs whose summary predates it. Re-evaluation loads torch, builds the env and the policy from the run's `config.yaml`
 and `best_policy.pt` (else `checkpoint.pt`) and runs `EPISODES_FACTOR * budget.eval_episodes` greedy episodes
-(`algos.evaluation.evaluate`). Results are cached in `<out>/absolute_metric.json`, keyed
+(`algos.training.evaluation.evaluate`). Results are cached in `<out>/absolute_metric.json`, keyed
 by run folder and the checkpoint's SHA-256, so re-running a report costs nothing.
 """
 
@@ -26,8 +26,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from algos.run_folder import METRICS, atomic_write_text
-from benchmarks.sweep_runs import CorruptRunError, FinishedRun, RunKey
+from algos.training.run_folder import METRICS, atomic_write_text
+from benchmarks.report.sweep_runs import CorruptRunError, FinishedRun, RunKey
 
 EPISODES_FACTOR = 10
 # seed + this: neither training (seed) nor evaluation (seed + EVAL_SEED_OFFSET)
@@ -66,9 +66,9 @@ def measure(
     evaluation exactly (tested): the policy is the one that was evaluated."""
     import torch
 
-    from algos import components
-    from algos.evaluation import evaluate
     from algos.registry import get_algorithm
+    from algos.training import components
+    from algos.training.evaluation import evaluate
 
     cfg = load_config(run_dir)
     checkpoint = torch.load(policy_file(run_dir), map_location="cpu", weights_only=False)

@@ -16,8 +16,8 @@ from collections.abc import Sequence
 import pandas as pd
 
 from algos.registry import LEARNERS
-from benchmarks.paper_numbers import display_name
-from benchmarks.table4 import NORMALISED, format_cell
+from benchmarks.report.paper_numbers import display_name
+from benchmarks.report.table4 import NORMALISED, format_cell
 
 SUMMARY_METRICS = (
     ("targets_found", "Targets found (of 15)", 2),

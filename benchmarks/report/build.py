@@ -6,31 +6,31 @@
                                 [--mixed-budgets]
 
 Reads every run folder `SWEEP_DIR/<scenario>/<algo>/n<n_uavs>/seed<seed>/` (summary.json,
-eval.csv; see `benchmarks.sweep_runs`) and writes, each atomically:
+eval.csv; see `benchmarks.report.sweep_runs`) and writes, each atomically:
 
 - `results.csv`: one row per finished run: its score (`last_*`: the mean of its last
   `--last-evals` evaluations, SPEC §7), its single final evaluation (`final_*`, what the
   paper reports), its best evaluation (`best_*`), the absolute metric (`absolute_*`:
   what the run measured at its end, or with `--absolute` re-evaluated for runs that
-  predate that; see `benchmarks.absolute_metric`), the normalised score of each,
+  predate that; see `benchmarks.report.absolute_metric`), the normalised score of each,
   budget, config fingerprint, versions.
 - `table4.csv` / `table4.md`: the paper's Table 4 layout per scenario and UAV count
-  (`benchmarks.table4`): mean, std, 95% CI, IQM over seeds; the paper's numbers beside
+  (`benchmarks.report.table4`): mean, std, 95% CI, IQM over seeds; the paper's numbers beside
   the `paper` scenario.
 - `summary.md`: a table per metric with a row per algorithm and a column per UAV count,
   per scenario; a learner's targets found marked where its CI excludes random's mean
-  (`benchmarks.summary_table`; the README's lead tables).
+  (`benchmarks.report.summary_table`; the README's lead tables).
 - `aggregate.csv` / `aggregate.md`: the normalised score's IQM, mean, median and
   optimality gap per algorithm, per scenario and over all, and the probability of
-  improvement of `--focus` over each other label, with 95% CIs (`benchmarks.aggregate`).
+  improvement of `--focus` over each other label, with 95% CIs (`benchmarks.report.aggregate`).
 - `fig9_<scenario>.png`, `fig10_<scenario>.png`: training curves in the layout of the
   paper's Figures 9 and 10; `performance_profile.png`, `sample_efficiency.png`: rliable's
-  figures of the normalised score (`benchmarks.aggregate_plots`).
-- `marl_eval.json`: every run in marl-eval's JSON schema (`benchmarks.marl_eval`).
+  figures of the normalised score (`benchmarks.report.aggregate_plots`).
+- `marl_eval.json`: every run in marl-eval's JSON schema (`benchmarks.report.marl_eval`).
 - `missing.txt`: expected runs with no folder ("missing"), not finished ("partial") or
   stopped by the trainer ("failed", with its reason); also listed on stderr.
 
-Every statistic over seeds comes from rliable (`benchmarks.statistics`), seeded, so a
+Every statistic over seeds comes from rliable (`benchmarks.report.statistics`), seeded, so a
 report is reproducible bit for bit. Normalised score of a run (SPEC §6):
 `(x - random) / (best reference - random)` on targets found, with `random` and `best
 reference` the cell means (of the same kind of number: score, final, best or absolute)
@@ -61,12 +61,12 @@ from typing import Any
 import pandas as pd
 
 from algos.registry import REFERENCES
-from algos.run_folder import METRICS, atomic_write_bytes
-from benchmarks import aggregate as aggregates
-from benchmarks import marl_eval, statistics
-from benchmarks.paper_numbers import ALGOS, N_UAVS
-from benchmarks.summary_table import summary_markdown
-from benchmarks.sweep_runs import (
+from algos.training.run_folder import METRICS, atomic_write_bytes
+from benchmarks.report import aggregate as aggregates
+from benchmarks.report import marl_eval, statistics
+from benchmarks.report.paper_numbers import ALGOS, N_UAVS
+from benchmarks.report.summary_table import summary_markdown
+from benchmarks.report.sweep_runs import (
     REQUIRED_VERSIONS,
     FailedRun,
     FinishedRun,
@@ -75,7 +75,7 @@ from benchmarks.sweep_runs import (
     RunKey,
     discover_runs,
 )
-from benchmarks.table4 import EVALUATIONS, NORMALISED, table4_frame, table4_markdown
+from benchmarks.report.table4 import EVALUATIONS, NORMALISED, table4_frame, table4_markdown
 from conf.run_identity import canonical_label
 
 DEFAULT_LAST_EVALS = 5  # SPEC §7: a cell's score is the mean of its last 5 evaluations
@@ -310,7 +310,10 @@ def build_report(
     mixed_budgets: bool = False,
 ) -> Report:
     """Read the sweep, write every output into `out_dir` (default: the sweep folder)."""
-    from benchmarks import aggregate_plots, plots  # matplotlib once there is something to draw
+    from benchmarks.report import (  # matplotlib once there is something to draw
+        aggregate_plots,
+        plots,
+    )
 
     sweep_dir = Path(sweep_dir)
     out_dir = Path(out_dir) if out_dir is not None else sweep_dir
@@ -324,7 +327,7 @@ def build_report(
         check_budgets(finished)
     write_missing(out_dir, not_finished, len(finished) + len(not_finished))
     budgets = sorted({r.summary["budget"] for r in finished})
-    from benchmarks import absolute_metric
+    from benchmarks.report import absolute_metric
 
     # What the runs measured at their end; --absolute re-evaluates those that predate it.
     measured = absolute_metric.recorded_all(finished)
@@ -410,7 +413,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--absolute",
         action="store_true",
         help="re-evaluate each run's final checkpoint on 10x its evaluation episodes "
-        "(cached in the output folder; see benchmarks.absolute_metric)",
+        "(cached in the output folder; see benchmarks.report.absolute_metric)",
     )
     parser.add_argument(
         "--animations", action="store_true", help="also animations/<scenario>_<algo>_n<n>.gif"

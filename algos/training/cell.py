@@ -1,7 +1,7 @@
 """One benchmark cell's run (algorithm, scenario, UAV count, seed): its run folder,
 components, counters, evaluations and checkpoints, on its own random stream.
 
-`algos.trainer` drives cells, one or several side by side.
+`algos.training.trainer` drives cells, one or several side by side.
 """
 
 from __future__ import annotations
@@ -17,7 +17,9 @@ import torch
 from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
-from algos.components import (
+from algos.losses import Batch, batch_tensors
+from algos.registry import get_algorithm
+from algos.training.components import (
     ABSOLUTE_SEED_OFFSET,
     EVAL_SEED_OFFSET,
     DivergenceError,
@@ -34,19 +36,17 @@ from algos.components import (
     sample_batch,
     with_transforms,
 )
-from algos.evaluation import evaluate, evaluation_video
-from algos.losses import Batch, batch_tensors
-from algos.preemption import PreemptionGuard
-from algos.registry import get_algorithm
-from algos.run_folder import (
+from algos.training.evaluation import evaluate, evaluation_video
+from algos.training.preemption import PreemptionGuard
+from algos.training.run_folder import (
     EVAL_COLUMNS,
     TRAIN_COLUMNS,
     RunFolder,
     atomic_write_text,
     write_csv,
 )
-from algos.run_summary import make_summary
-from algos.training_log import make_logger
+from algos.training.run_summary import make_summary
+from algos.training.training_log import make_logger
 from conf.resources import check_memory
 from conf.run_identity import INPUTS_KEY, fingerprint, input_digests
 from conf.schema import TrainConfig
@@ -231,7 +231,7 @@ class Cell:
         return due
 
     def sample(self) -> Batch:
-        """One batch from this cell's buffer, as plain tensors (for `algos.stacked`)."""
+        """One batch from this cell's buffer, as plain tensors (for `algos.training.stacked`)."""
         with self.rng():
             return batch_tensors(sample_batch(self.algo, self.buffer, self.cfg), self.algo)
 

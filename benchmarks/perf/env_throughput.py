@@ -1,7 +1,7 @@
 """Environment throughput: the batched TorchRL env eager and compiled, its raw step math,
 and a PettingZoo loop.
 
-    python -m benchmarks.env_throughput [--out bench_out/env_throughput.csv] [--quick]
+    python -m benchmarks.perf.env_throughput [--out bench_out/env_throughput.csv] [--quick]
         [--no-compile] [--device cuda] [--profile]
 
 For every (n_uavs, num_envs) cell, measured side by side in one process, their timed
@@ -46,9 +46,9 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from algos.components import ENV_COMPILE
-from algos.run_folder import write_csv
-from benchmarks import text_table
+from algos.training.components import ENV_COMPILE
+from algos.training.run_folder import write_csv
+from benchmarks.report import text_table
 from envs import EnvConfig, UAVSearchEnv, UAVSearchParallelEnv, dynamics
 
 NUM_ENVS = (1, 64, 1024, 4096)

@@ -9,7 +9,7 @@ generators: a checkpoint there resumes bit-exactly.
 
 `train_seeds` runs S >= 1 cells that differ only in the seed in one process: each keeps
 its own env, collector, buffer, exploration and RNG stream (a `Cell`), and their
-gradient updates run as one update (`algos.stacked`, vmapped over seeds when S > 1), so
+gradient updates run as one update (`algos.training.stacked`, vmapped over seeds when S > 1), so
 each seed's run folder is the one a single run of that seed writes. `train` is S = 1.
 """
 
@@ -21,11 +21,11 @@ from typing import Any
 
 import torch
 
-from algos.cell import Cell
-from algos.components import DivergenceError
 from algos.losses import Batch
-from algos.preemption import PreemptionGuard
-from algos.stacked import SeedsDiverged, StackedUpdate
+from algos.training.cell import Cell
+from algos.training.components import DivergenceError
+from algos.training.preemption import PreemptionGuard
+from algos.training.stacked import SeedsDiverged, StackedUpdate
 from conf.schema import TrainConfig
 
 __all__ = ["train", "train_seeds"]
@@ -37,7 +37,7 @@ def train(cfg: TrainConfig, run_path) -> dict[str, Any]:
     `cfg` is the typed config object (`OmegaConf.to_object` of the Hydra config). The
     one seed trains through the same update as seeds side by side (`train_seeds` with
     S = 1). SIGUSR2 / SIGTERM make it checkpoint at the next batch boundary and raise
-    `algos.preemption.Preempted`; the previous signal handlers are back afterwards.
+    `algos.training.preemption.Preempted`; the previous signal handlers are back afterwards.
     """
     return train_seeds(dataclasses.replace(cfg, seeds=[]), {cfg.seed: run_path})[cfg.seed]
 

@@ -1,7 +1,7 @@
 """The pieces every training run is built from, each in its own short function.
 
 components (env, policy, replay buffer) -> collector -> loss, target updater, optimizer
--> one gradient update (`algos.stacked`). `algos.trainer` assembles them into a run; the benchmarks build
+-> one gradient update (`algos.training.stacked`). `algos.training.trainer` assembles them into a run; the benchmarks build
 them the same way, so what they time is what training runs.
 """
 
@@ -25,7 +25,7 @@ from torchrl.envs import Compose, EnvBase, TransformedEnv
 
 from algos.base import Algorithm, LearnerConfig
 from algos.losses import batch_tensors
-from algos.stacked import StackedUpdate
+from algos.training.stacked import StackedUpdate
 from envs import UAVSearchEnv
 
 EVAL_SEED_OFFSET = 1_000_003  # eval env seed = seed + offset: never the training stream
@@ -158,7 +158,7 @@ def epsilon_at(frames: int, cfg) -> float:
 
 def sample_batch(algo: Algorithm, buffer, cfg) -> TensorDictBase:
     """One batch of 32 episodes' worth of data, as the loss reads it (timed on its own
-    by benchmarks.train_throughput)."""
+    by benchmarks.perf.train_throughput)."""
     batch = buffer.sample()
     if algo.recurrent and batch.ndim == 1:  # full slices come back flat: [32 * T]
         batch = batch.reshape(cfg.algo.batch_episodes, -1)

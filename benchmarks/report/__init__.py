@@ -1,0 +1,1 @@
+"""The report: run-folder reading, statistics, tables, figures and exports (`python -m benchmarks.report`)."""
