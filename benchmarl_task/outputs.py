@@ -24,8 +24,8 @@ import yaml
 from conf.run_format import (
     EVAL_COLUMNS,
     TRAIN_COLUMNS,
+    RunPaths,
     atomic_write_text,
-    finished_summary,
     summary_metrics,
     write_csv,
 )
@@ -58,16 +58,12 @@ def versions() -> dict[str, str]:
     return found
 
 
-class RunFolder:
-    def __init__(self, path: str | Path):
-        self.path = Path(path)
-        self.config = self.path / "config.yaml"
-        self.eval_csv = self.path / "eval.csv"
-        self.train_csv = self.path / "train.csv"
-        self.summary = self.path / "summary.json"
-
+class RunFolder(RunPaths):
     def finished_summary(self) -> dict[str, Any] | None:
-        return finished_summary(self.path)
+        if not self.summary.is_file():
+            return None
+        summary = json.loads(self.summary.read_text(encoding="utf-8"))
+        return summary if summary.get("status") == "finished" else None
 
     def claim(self, config: dict[str, Any], overwrite: bool = False) -> Path | None:
         """Make this folder the home of a run of `config`, as `algos.training.run_folder` does.

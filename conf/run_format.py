@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import csv
 import io
-import json
 import os
 import tempfile
 from pathlib import Path
@@ -32,9 +31,6 @@ TRAIN_COLUMNS = (
 )  # fmt: skip
 """update_mode: how the batch's updates ran (`algos.training.stacked.StackedUpdate.mode`: direct,
 vmap or loop; empty for non-learners, BenchMARL and rows written before it existed)."""
-CONFIG_FILE, EVAL_FILE, TRAIN_FILE, SUMMARY_FILE = (
-    "config.yaml", "eval.csv", "train.csv", "summary.json",
-)  # fmt: skip
 
 
 def atomic_write_bytes(path: Path, data: bytes) -> None:
@@ -72,10 +68,12 @@ def summary_metrics(rows: list[dict[str, Any]]) -> tuple[dict[str, float], dict[
     return final, {k: best_row[k] for k in METRICS}
 
 
-def finished_summary(folder: Path) -> dict[str, Any] | None:
-    """The folder's summary.json if it says finished, else None."""
-    path = Path(folder) / SUMMARY_FILE
-    if not path.is_file():
-        return None
-    summary = json.loads(path.read_text(encoding="utf-8"))
-    return summary if summary.get("status") == "finished" else None
+class RunPaths:
+    """The files of one run folder, as both runners name them."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.config = self.path / "config.yaml"
+        self.eval_csv = self.path / "eval.csv"
+        self.train_csv = self.path / "train.csv"
+        self.summary = self.path / "summary.json"

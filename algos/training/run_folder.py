@@ -119,15 +119,11 @@ def _cpu_model() -> str:
     return platform.processor() or platform.machine() or "unknown"
 
 
-class RunFolder:
+class RunFolder(run_format.RunPaths):
     """Paths and atomic I/O of one run."""
 
     def __init__(self, path: str | Path):
-        self.path = Path(path)
-        self.config = self.path / "config.yaml"
-        self.eval_csv = self.path / "eval.csv"
-        self.train_csv = self.path / "train.csv"
-        self.summary = self.path / "summary.json"
+        super().__init__(path)
         self.checkpoint = self.path / "checkpoint.pt"
         self.best_policy = self.path / "best_policy.pt"
         self._lock_handle: io.TextIOWrapper | None = None  # held by `lock`, closed by `unlock`
