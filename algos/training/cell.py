@@ -7,7 +7,7 @@ components, counters, evaluations and checkpoints, on its own random stream.
 from __future__ import annotations
 
 import contextlib
-import json
+import dataclasses
 import math
 import time
 from collections.abc import Iterator, Sequence
@@ -36,6 +36,7 @@ from algos.training.components import (
     sample_batch,
     with_transforms,
 )
+from algos.training.counters import Counters
 from algos.training.evaluation import evaluate, evaluation_video
 from algos.training.preemption import PreemptionGuard
 from algos.training.run_folder import (
@@ -56,7 +57,8 @@ class Cell:
     """One benchmark cell's run: its run folder, components, counters and evaluations.
 
     Everything a cell does after `start` draws from its own torch RNG stream (`rng`), so
-    cells trained side by side draw exactly what each would draw alone.
+    cells trained side by side draw exactly what each would draw alone. Its counters are
+    `state` (`Counters`); the trainer adds each update it makes to `state.updates`.
     """
 
     def __init__(self, cfg: TrainConfig, run_path, memory_copies: int = 1):
@@ -77,21 +79,16 @@ class Cell:
                 print(f"[overwrite] moved the old run to {moved}")
                 self.run.unlock()  # the lock moved aside with the old folder
                 self.run.lock()
-            self.finished = self.run.finished_summary()
+            self.finished, problem = self.run.summary_status()
         except BaseException:
             self.run.unlock()
             raise
         if self.finished is not None:
             print(f"[skip] {self.run.path} already finished")
             self.run.unlock()
-        elif self.run.summary.is_file() and (problem := self._incomplete()) is not None:
+        elif problem is not None:
             print(f"[incomplete] {self.run.path}: {problem}; the run is resumed (or re-trained)")
         self._rng_state: dict[str, torch.Tensor] = {}
-
-    def _incomplete(self) -> str | None:
-        """Why a summary that says finished does not count (its CSVs fall short)."""
-        summary = json.loads(self.run.summary.read_text())
-        return self.run.incomplete(summary) if summary.get("status") == "finished" else None
 
     def release(self) -> None:
         """Let another process train this folder (idempotent)."""
@@ -139,7 +136,7 @@ class Cell:
         with self.rng():
             self._build(cfg, device)
         collected = self.n_batches * self.frames_per_batch
-        if collected != cfg.budget.total_frames and self.state["frames"] == 0:
+        if collected != cfg.budget.total_frames and self.state.frames == 0:
             print(
                 f"[budget] budget.total_frames={cfg.budget.total_frames} is not a whole number "
                 f"of batches (budget.num_envs x env.t_limit = {self.frames_per_batch} frames): "
@@ -147,7 +144,7 @@ class Cell:
             )
         self.bar = tqdm(
             total=self.n_batches * self.frames_per_batch,
-            initial=self.state["frames"],
+            initial=self.state.frames,
             unit="frame",
             disable=not cfg.progress,
             desc=f"{cfg.algo.name} n={cfg.env.n_uavs} s={cfg.seed}",
@@ -176,13 +173,10 @@ class Cell:
         # -- logger ------------------------------------------------------------------------
         self.logger = make_logger(cfg, self.run.path)
         # -- resume ------------------------------------------------------------------------
-        self.state = {
-            "batches": 0, "frames": 0, "episodes": 0, "updates": 0, "wall_time_s": 0.0,
-            "update_credit": 0.0, "eval_rows": [], "train_rows": [], "next_eval": 0,
-        }  # fmt: skip
+        self.state = Counters()
         checkpoint = self.run.load_checkpoint()
         if checkpoint is not None:
-            self.state = checkpoint["counters"]
+            self.state = Counters(**checkpoint["counters"])
             if algo.learns:
                 self.loss_module.load_state_dict(checkpoint["loss"])
                 self.optimizer.load_state_dict(checkpoint["optimizer"])
@@ -191,8 +185,8 @@ class Cell:
             # The CSVs on disk may run past the checkpoint (written just before a crash
             # stopped its write): from here on they are exactly what it covers.
             self._write_csvs()
-            print(f"[resume] {self.run.path} from frame {self.state['frames']}")
-        self.remaining = self.n_batches - self.state["batches"]
+            print(f"[resume] {self.run.path} from frame {self.state.frames}")
+        self.remaining = self.n_batches - self.state.batches
         self.collector = make_collector(env, policy, self.frames_per_batch, self.remaining, device)
         # Restore the generators after building everything: construction may draw from them.
         if checkpoint is not None:
@@ -200,9 +194,9 @@ class Cell:
             self.base_env.set_rng_state(checkpoint["rng"]["env"])
         self.batches = iter(self.collector) if self.remaining > 0 else iter(())
         self.checkpoint_every = budget.checkpoint_every or budget.eval_every
-        self.next_checkpoint = self.state["frames"] + self.checkpoint_every
+        self.next_checkpoint = self.state.frames + self.checkpoint_every
         self.checkpointed_at = None  # the frame of the last checkpoint this process wrote
-        if not self.state["eval_rows"]:
+        if not self.state.eval_rows:
             self._evaluate()
 
     # -- one batch: collect, (updates by the caller), record ---------------------------------
@@ -210,24 +204,24 @@ class Cell:
         """Collect the next batch of episodes into the replay buffer."""
         with self.rng():
             start = time.perf_counter()
-            self.epsilon = epsilon_at(self.state["frames"], self.cfg)
+            self.epsilon = epsilon_at(self.state.frames, self.cfg)
             if self.exploration is not None:
                 self.exploration.eps.fill_(self.epsilon)
             episodes = replay_episodes(next(self.batches), self.algo)
             self.collect_time = time.perf_counter() - start
-            self.state["batches"] += 1
-            self.state["frames"] += self.frames_per_batch
-            self.state["episodes"] += self.cfg.budget.num_envs
+            self.state.batches += 1
+            self.state.frames += self.frames_per_batch
+            self.state.episodes += self.cfg.budget.num_envs
             if self.algo.learns:
                 self.buffer.extend(episodes)
 
     def updates_due(self) -> int:
         """Gradient updates this batch earns (updates_per_episode, credit carried over)."""
-        if not self.algo.learns or self.state["frames"] < self.cfg.budget.learning_starts:
+        if not self.algo.learns or self.state.frames < self.cfg.budget.learning_starts:
             return 0
-        self.state["update_credit"] += self.cfg.budget.num_envs * self.cfg.algo.updates_per_episode
-        due = math.floor(self.state["update_credit"])
-        self.state["update_credit"] -= due
+        self.state.update_credit += self.cfg.budget.num_envs * self.cfg.algo.updates_per_episode
+        due = math.floor(self.state.update_credit)
+        self.state.update_credit -= due
         return due
 
     def sample(self) -> Batch:
@@ -242,61 +236,61 @@ class Cell:
         checked after the evaluation, which a signal may interrupt)."""
         with self.rng():
             state, elapsed = self.state, self.collect_time + update_time
-            state["wall_time_s"] += elapsed
+            state.wall_time_s += elapsed
             row = {
-                "frames": state["frames"],
-                "updates": state["updates"],
+                "frames": state.frames,
+                "updates": state.updates,
                 "loss": sum(losses) / len(losses) if losses else float("nan"),
                 "epsilon": self.epsilon,
                 "frames_per_s": self.frames_per_batch / max(self.collect_time, 1e-9),
                 "updates_per_s": len(losses) / max(update_time, 1e-9),
                 "update_mode": mode,
             }
-            state["train_rows"].append(row)
+            state.train_rows.append(row)
             self.logger.log(
                 {k: v for k, v in row.items() if k not in ("frames", "update_mode")},
-                step=state["frames"],
+                step=state.frames,
                 prefix="train",
             )
-            last = state["batches"] == self.n_batches
-            if state["frames"] >= state["next_eval"] or last:
+            last = state.batches == self.n_batches
+            if state.frames >= state.next_eval or last:
                 self._evaluate()
-                found = state["eval_rows"][-1]["targets_found"]
+                found = state.eval_rows[-1]["targets_found"]
                 self.bar.set_postfix(eps=f"{self.epsilon:.2f}", found=f"{found:.1f}")
-            if state["frames"] >= self.next_checkpoint or last or guard.requested:
+            if state.frames >= self.next_checkpoint or last or guard.requested:
                 self._save_checkpoint()
-                self.checkpointed_at = state["frames"]
-                self.next_checkpoint = state["frames"] + self.checkpoint_every
+                self.checkpointed_at = state.frames
+                self.next_checkpoint = state.frames + self.checkpoint_every
             self.bar.update(self.frames_per_batch)
 
     def checkpoint_now(self) -> None:
         """Checkpoint at this batch boundary unless `record` just did (a signal arrived
         while other seeds were recorded: every seed stops at the same frame)."""
-        if self.checkpointed_at != self.state["frames"]:
+        if self.checkpointed_at != self.state.frames:
             with self.rng():
                 self._save_checkpoint()
-            self.checkpointed_at = self.state["frames"]
+            self.checkpointed_at = self.state.frames
 
     def _evaluate(self) -> None:
         state = self.state
         metrics = evaluate(self.actor, self.eval_env, self.eval_seed, self.cfg.env.t_limit)
-        row = {k: state[k] for k in ("frames", "episodes", "updates")}
-        row["wall_time_s"] = round(state["wall_time_s"], 3)
-        state["eval_rows"].append({**row, **metrics})
-        state["next_eval"] = state["frames"] + self.cfg.budget.eval_every
-        self.logger.log(metrics, step=state["frames"], prefix="eval")
+        row = {"frames": state.frames, "episodes": state.episodes, "updates": state.updates}
+        row["wall_time_s"] = round(state.wall_time_s, 3)
+        state.eval_rows.append({**row, **metrics})
+        state.next_eval = state.frames + self.cfg.budget.eval_every
+        self.logger.log(metrics, step=state.frames, prefix="eval")
         # The best policy so far (the summary's "best" row, first of equals), for the
         # absolute metric of Gorsane et al.: re-evaluated later on 10x the episodes.
         best_key = [metrics["targets_found"], metrics["episode_reward"]]
-        if self.algo.learns and (state.get("best_key") is None or best_key > state["best_key"]):
-            state["best_key"] = best_key
+        if self.algo.learns and (state.best_key is None or best_key > state.best_key):
+            state.best_key = best_key
             self.run.save_best_policy(
-                {"frames": state["frames"], "loss": self.loss_module.state_dict()}
+                {"frames": state.frames, "loss": self.loss_module.state_dict()}
             )
 
     def _write_csvs(self) -> None:
-        write_csv(self.run.eval_csv, EVAL_COLUMNS, self.state["eval_rows"])
-        write_csv(self.run.train_csv, TRAIN_COLUMNS, self.state["train_rows"])
+        write_csv(self.run.eval_csv, EVAL_COLUMNS, self.state.eval_rows)
+        write_csv(self.run.train_csv, TRAIN_COLUMNS, self.state.train_rows)
 
     def _save_checkpoint(self) -> None:
         """The CSVs first, then the checkpoint that covers them: a crash between the two
@@ -305,7 +299,7 @@ class Cell:
         self._write_csvs()
         self.run.save_checkpoint(
             {
-                "counters": self.state,
+                "counters": dataclasses.asdict(self.state),
                 "loss": self.loss_module.state_dict() if learns else None,
                 "optimizer": self.optimizer.state_dict() if learns else None,
                 "target_counter": getattr(self.target_updater, "counter", 0),
@@ -337,7 +331,7 @@ class Cell:
                 frames = evaluation_video(
                     self.actor, self.eval_env, self.eval_seed, cfg.env.t_limit, label
                 )
-                self.logger.log_video(frames, step=self.state["frames"])
+                self.logger.log_video(frames, step=self.state.frames)
             absolute = self._absolute_metric()
         summary = make_summary(self.cfg, self.state, self.device, self.fingerprint)
         if absolute is not None:
@@ -370,7 +364,7 @@ class Cell:
         finally:
             if final is not None:
                 self.loss_module.load_state_dict(final)
-        policy_frames = best["frames"] if best is not None else self.state["frames"]
+        policy_frames = best["frames"] if best is not None else self.state.frames
         return {"episodes": episodes, "policy_frames": policy_frames, **metrics}
 
     def fail(self, error: Exception) -> DivergenceError:
@@ -378,7 +372,7 @@ class Cell:
         error to raise. The summary keeps every key a finished one has (metrics of the last
         evaluation); the last checkpoint stays as it was, before the divergence."""
         state = self.state
-        reason = f"{error} at update {state['updates'] + 1} (frame {state['frames']})"
+        reason = f"{error} at update {state.updates + 1} (frame {state.frames})"
         self._write_csvs()
         summary = make_summary(self.cfg, state, self.device, self.fingerprint)
         self.run.write_summary({**summary, "status": "failed", "reason": reason})

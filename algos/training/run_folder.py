@@ -215,8 +215,13 @@ class RunFolder(run_format.RunPaths):
         A garbled summary.json raises `CorruptRunFolder` naming it. A summary whose CSVs do
         not reach it (`incomplete`) is not finished: the caller resumes the run.
         """
+        return self.summary_status()[0]
+
+    def summary_status(self) -> tuple[dict[str, Any] | None, str | None]:
+        """(`finished_summary`, and why a summary that says finished does not count, or
+        None), from one read of summary.json."""
         if not self.summary.is_file():
-            return None
+            return None, None
         try:
             summary = json.loads(self.summary.read_text())
         except (json.JSONDecodeError, UnicodeDecodeError) as error:
@@ -225,8 +230,9 @@ class RunFolder(run_format.RunPaths):
                 "resumes from its checkpoint (or re-trains without one)"
             ) from error
         if not isinstance(summary, dict) or summary.get("status") != "finished":
-            return None
-        return summary if self.incomplete(summary) is None else None
+            return None, None
+        problem = self.incomplete(summary)
+        return (summary if problem is None else None), problem
 
     def incomplete(self, summary: dict[str, Any]) -> str | None:
         """Why a "finished" summary is not backed by whole CSVs, or None if it is.

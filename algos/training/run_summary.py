@@ -13,10 +13,10 @@ from algos.training.run_folder import machine, versions
 from conf.run_format import summary_metrics
 
 
-def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> dict[str, Any]:
+def make_summary(cfg, state, device, cell_fingerprint: str) -> dict[str, Any]:
     """summary.json of a run from its config and counters: the finished marker, its final
     and best evaluation, what ran it where."""
-    rows = state["eval_rows"]
+    rows = state.eval_rows
     final, best = summary_metrics(rows)
     return {
         "status": "finished",
@@ -26,12 +26,12 @@ def make_summary(cfg, state: dict[str, Any], device, cell_fingerprint: str) -> d
         "n_uavs": cfg.env.n_uavs,
         "seed": cfg.seed,
         "budget": cfg.budget.name,
-        "frames": state["frames"],
+        "frames": state.frames,
         "evaluations": len(rows),
-        "batches": len(state["train_rows"]),
-        "episodes": state["episodes"],
-        "updates": state["updates"],
-        "wall_time_s": round(state["wall_time_s"], 3),
+        "batches": len(state.train_rows),
+        "episodes": state.episodes,
+        "updates": state.updates,
+        "wall_time_s": round(state.wall_time_s, 3),
         "device": str(device),
         "final": final,
         "best": best,

@@ -61,7 +61,7 @@ def train_seeds(cfg: TrainConfig, run_paths: dict[int, Any]) -> dict[int, dict[s
                 else:
                     cells[seed] = cell
                     cell.start()
-            if len({cell.state["batches"] for cell in cells.values()}) > 1:
+            if len({cell.state.batches for cell in cells.values()}) > 1:
                 print("[seeds] resumed seeds are at different points: training them one by one")
                 for seed, cell in cells.items():
                     cell.close()
@@ -102,7 +102,7 @@ def _train_side_by_side(
                     break
                 step_losses = stack.step(_stacked(batches))
             for cell, value in zip(active, step_losses, strict=True):
-                cell.state["updates"] += 1
+                cell.state.updates += 1
                 losses[cell].append(value)
         update_time = (time.perf_counter() - start) / max(len(active), 1)
         for index, cell in enumerate(active):
@@ -114,9 +114,7 @@ def _train_side_by_side(
                 cell.checkpoint_now()
                 cell.close()
             where = ", ".join(str(cell.run.path) for cell in active)
-            guard.stop(
-                f"checkpoint at frame {active[0].state['frames']} in {where}; rerun to resume"
-            )
+            guard.stop(f"checkpoint at frame {active[0].state.frames} in {where}; rerun to resume")
     for seed, cell in cells.items():
         if cell in active:
             summaries[seed] = cell.finish()
