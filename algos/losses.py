@@ -269,12 +269,15 @@ class TDParams(LossModule):
             self.convert_to_functional(mixer_network, "mixer_network", create_target_params=True)
 
     def loss_functions(self) -> tuple[QFunction, Mixer | None]:
-        """The plain-tensor Q-function and mixer the TD update runs these parameters in."""
+        """New copies of the networks as the plain-tensor Q-function and mixer the TD
+        update runs these parameters in (each `StackedUpdate` configures its own)."""
         return QFunction(self.value_network), Mixer(self.mixer_network) if self.has_mixer else None
 
     def _arguments(self, tensordict: TensorDictBase) -> tuple:
         """`td_terms` / `td_loss` arguments for a replay sample with these parameters."""
-        q, mixer = self.loss_functions()
+        if getattr(self, "_own_functions", None) is None:  # copied once, not per call
+            self._own_functions = self.loss_functions()
+        q, mixer = self._own_functions
         online, target = self.value_network_params, self.target_value_network_params
         functions = (lambda o: q(online, o), lambda o: q(target, o))
         mixers = {}
