@@ -25,7 +25,7 @@ from matplotlib.animation import PillowWriter
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.patches import Circle, Rectangle
+from matplotlib.patches import Rectangle
 
 from envs import realism
 from envs.config import EnvConfig
@@ -34,9 +34,11 @@ from envs.render import (
     MAX_LEGEND_UAVS,
     UNFOUND_STYLE,
     draw_obstacles,
+    draw_uavs,
     draw_wind,
     faded,
     realism_legend_handles,
+    sensor_circle,
     uav_colours,
 )
 
@@ -118,29 +120,10 @@ class _Panel:
         ]
         self.circles = []
         for i in range(n):
-            circle = Circle(
-                tuple(start[i]),
-                config.sensor_range,
-                facecolor=(*colours[i][:3], 0.08),
-                edgecolor=colours[i],
-                linestyle="--",
-                linewidth=1.0,
-            )
+            circle = sensor_circle(start[i], colours[i], config)
             axes.add_patch(circle)
             self.circles.append(circle)
-        # Heading arrows: where each UAV flies next; length ~ 2.5 steps at speed v.
-        self.arrows = axes.quiver(
-            *start.T,
-            np.cos(trace.yaw[0]),
-            np.sin(trace.yaw[0]),
-            color=colours,
-            angles="xy",
-            scale_units="xy",
-            scale=1.0 / (2.5 * config.speed),
-            width=0.006,
-            zorder=4,
-        )
-        self.uavs = axes.scatter(*start.T, c=colours, s=30, edgecolors="black", zorder=5)
+        self.arrows, self.uavs = draw_uavs(axes, start, trace.yaw[0], colours, config)
         self.found = axes.plot([], [], linestyle="none", zorder=6, **FOUND_STYLE)[0]
         self.unfound = axes.plot([], [], linestyle="none", zorder=6, **UNFOUND_STYLE)[0]
         (x_low, x_high), (y_low, y_high) = limits

@@ -116,6 +116,41 @@ def uav_colours(n_uavs: int) -> np.ndarray:
     return colormaps["cool"](np.linspace(0.0, 1.0, n_uavs))
 
 
+def sensor_circle(position, colour, config: EnvConfig) -> Circle:
+    """A UAV's sensing disc (radius `sensor_range`), dashed in its colour."""
+    return Circle(
+        tuple(position),
+        config.sensor_range,
+        facecolor=(*colour[:3], 0.08),
+        edgecolor=colour,
+        linestyle="--",
+        linewidth=1.0,
+    )
+
+
+def draw_uavs(axes, positions: np.ndarray, yaw: np.ndarray, colours, config: EnvConfig):
+    """Each UAV as a dot with a heading arrow; returns (arrows, dots) for animation.
+
+    An arrow shows where the UAV flies next: its length is 2.5 steps at speed v.
+    """
+    arrows = axes.quiver(
+        positions[:, 0],
+        positions[:, 1],
+        np.cos(yaw),
+        np.sin(yaw),
+        color=colours,
+        angles="xy",
+        scale_units="xy",
+        scale=1.0 / (2.5 * config.speed),
+        width=0.006,
+        zorder=4,
+    )
+    dots = axes.scatter(
+        positions[:, 0], positions[:, 1], c=colours, s=30, edgecolors="black", zorder=5
+    )
+    return arrows, dots
+
+
 def render_search_map(
     positions: np.ndarray,
     yaw: np.ndarray,
@@ -163,30 +198,8 @@ def render_search_map(
         axes.plot(
             trails[:, index, 0], trails[:, index, 1], color=colour, linewidth=1.2, alpha=colour[3]
         )
-        axes.add_patch(
-            Circle(
-                tuple(positions[index]),
-                config.sensor_range,
-                facecolor=(*colour[:3], 0.08),
-                edgecolor=colour,
-                linestyle="--",
-                linewidth=1.0,
-            )
-        )
-    # Heading arrows show where each UAV flies next; length ~ one step at speed v.
-    axes.quiver(
-        positions[:, 0],
-        positions[:, 1],
-        np.cos(yaw),
-        np.sin(yaw),
-        color=colours,
-        angles="xy",
-        scale_units="xy",
-        scale=1.0 / (2.5 * config.speed),
-        width=0.006,
-        zorder=4,
-    )
-    axes.scatter(positions[:, 0], positions[:, 1], c=colours, s=30, edgecolors="black", zorder=5)
+        axes.add_patch(sensor_circle(positions[index], colour, config))
+    draw_uavs(axes, positions, yaw, colours, config)
     axes.scatter(*trails[0].T, facecolors="none", edgecolors=colours, marker="s", s=25, zorder=3)
     axes.plot(*targets[found].T, linestyle="none", zorder=6, **FOUND_STYLE)
     axes.plot(*targets[~found].T, linestyle="none", zorder=6, **UNFOUND_STYLE)
