@@ -28,6 +28,7 @@ DQNLoss still checks this module: the feed-forward losses equal its value
 from __future__ import annotations
 
 import copy
+import functools
 from collections.abc import Callable
 from typing import Protocol
 
@@ -273,11 +274,14 @@ class TDParams(LossModule):
         update runs these parameters in (each `StackedUpdate` configures its own)."""
         return QFunction(self.value_network), Mixer(self.mixer_network) if self.has_mixer else None
 
+    @functools.cached_property
+    def _functions(self) -> tuple[QFunction, Mixer | None]:
+        """This module's own copies for `forward` / `td_terms`: made on first use, once."""
+        return self.loss_functions()
+
     def _arguments(self, tensordict: TensorDictBase) -> tuple:
         """`td_terms` / `td_loss` arguments for a replay sample with these parameters."""
-        if getattr(self, "_own_functions", None) is None:  # copied once, not per call
-            self._own_functions = self.loss_functions()
-        q, mixer = self._own_functions
+        q, mixer = self._functions
         online, target = self.value_network_params, self.target_value_network_params
         functions = (lambda o: q(online, o), lambda o: q(target, o))
         mixers = {}
