@@ -46,6 +46,15 @@ REALISM_STATS = ("obstacle_steps",)
 Reported at ("stats", ...) and in the PettingZoo infos; not (yet) an eval.csv column."""
 STAT_KEYS = (*EPISODE_METRICS, *REALISM_STATS)
 WORLD_KEYS = ("positions", "yaw", "targets", "found", "t", *COUNT_METRICS[2:], "episode_reward")
+INDUCTOR_OPTIONS = {"cpp.simdlen": 1}
+"""Inductor options of a compiled env (`UAVSearchEnv.compile`): scalar C++ on CPU (a SIMD
+width of one lane). The step's tensors have tiny inner dims (3 UAVs, 5 readings, 15
+targets), which inductor's 8-wide AVX2 loops cover with masked tails and gathers; its
+scalar loops run the same step in half the time (B = 4096, n = 3, 2 threads: 2.8 vs 5.8
+ms per step; README, "Compiled env"). Not `cpp.vec_isa_ok=False`: inductor caches the
+CPU's vector ISAs per process on first use, so a compile under that flag would leave
+every later vectorised compile in the process without its headers. Triton (GPU) kernels
+ignore it."""
 
 
 class UAVSearchEnv(EnvBase):
@@ -251,6 +260,14 @@ class UAVSearchEnv(EnvBase):
         return self._observation(
             done=torch.zeros(self.batch_size[0], dtype=torch.bool, device=self.device)
         )
+
+    def compile(self, *, warmup: int | None = None, **kwargs) -> UAVSearchEnv:
+        """TorchRL's `EnvBase.compile` (also what `compile=True | {...}` calls), with
+        `INDUCTOR_OPTIONS` under the caller's own `options`. torch.compile takes either a
+        `mode` or `options`, so a given `mode` is passed on alone."""
+        if "mode" not in kwargs:
+            kwargs["options"] = {**INDUCTOR_OPTIONS, **kwargs.get("options", {})}
+        return super().compile(warmup=warmup, **kwargs)
 
     # -- EnvBase hooks -----------------------------------------------------------------
     def _reset(self, tensordict: TensorDictBase | None, **kwargs) -> TensorDictBase:

@@ -17,7 +17,7 @@ import yaml
 from omegaconf import OmegaConf
 from tensordict import TensorDictBase
 from torch._dynamo.utils import counters
-from torchrl.envs import TransformedEnv
+from torchrl.envs import EnvBase, TransformedEnv
 
 from algos.base import AlgoConfig
 from algos.registry import get_algorithm
@@ -26,6 +26,7 @@ from algos.training.components import ENV_COMPILE, with_transforms
 from algos.training.evaluation import greedy_rollout
 from conf.run_identity import fingerprint, folder_variant
 from envs import UAVSearchEnv
+from envs.uav_search import INDUCTOR_OPTIONS
 from tests.conftest import compose_config
 
 pytestmark = pytest.mark.xdist_group("compiled_env")
@@ -128,6 +129,44 @@ def test_the_step_has_no_graph_break():
         for frame in reason.user_stack[-1:]
     }
     assert frames == {("uav_search.py", "maybe_reset")}, frames
+
+
+def test_every_compile_path_passes_the_scalar_cpu_options(monkeypatch):
+    """`compile=True`, `compile={...}` and `env.compile()` reach TorchRL's
+    `EnvBase.compile` with `INDUCTOR_OPTIONS` under the caller's own options; a `mode`
+    goes alone (torch.compile refuses mode and options together); `compile_env=true`
+    on a TransformedEnv (TorchRL's own `compile`) gets them through `ENV_COMPILE`."""
+    seen = []
+    monkeypatch.setattr(EnvBase, "compile", lambda self, **kwargs: seen.append(kwargs) or self)
+    UAVSearchEnv(num_envs=2, compile=True)
+    UAVSearchEnv(num_envs=2, compile={"warmup": 3, "options": {"cpp.simdlen": None}})
+    UAVSearchEnv(num_envs=2).compile(options={"max_fusion_size": 8})
+    UAVSearchEnv(num_envs=2, compile={"mode": "max-autotune-no-cudagraphs"})
+    base = UAVSearchEnv(num_envs=2)
+    lawnmower = get_algorithm("lawnmower")(AlgoConfig(name="lawnmower"), base)
+    assert isinstance(with_transforms(base, lawnmower, compile_env=True), TransformedEnv)
+    assert seen == [
+        {"warmup": None, "options": {"cpp.simdlen": 1}},
+        {"warmup": 3, "options": {"cpp.simdlen": None}},
+        {"warmup": None, "options": {"cpp.simdlen": 1, "max_fusion_size": 8}},
+        {"warmup": None, "mode": "max-autotune-no-cudagraphs"},
+        ENV_COMPILE,
+    ]
+    assert ENV_COMPILE["options"] == INDUCTOR_OPTIONS
+
+
+def test_a_vectorised_compile_after_a_compiled_env_still_builds():
+    """The env's scalar options stay its own: inductor caches the CPU's vector ISAs per
+    process on first use, and disabling them there (`cpp.vec_isa_ok=False`) would leave
+    every later vectorised kernel in the process without its headers (a C++ error)."""
+    from torch._inductor import cpu_vec_isa
+
+    torch._dynamo.reset()
+    cpu_vec_isa.valid_vec_isa_list.cache_clear()  # the env's compile is the first to ask
+    play(UAVSearchEnv(num_envs=BATCH, n_uavs=N_UAVS, seed=SEED, compile=ENV_COMPILE), 3)
+    values = torch.rand(4096, generator=torch.Generator().manual_seed(SEED))
+    vectorised = torch.compile(lambda x: (2 * x + 1).sin().sum())
+    assert torch.allclose(vectorised(values), (2 * values + 1).sin().sum(), rtol=1e-5)
 
 
 def test_compiled_evaluation_through_transforms_equals_eager():

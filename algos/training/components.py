@@ -27,15 +27,17 @@ from algos.base import Algorithm, LearnerConfig
 from algos.losses import batch_tensors
 from algos.training.stacked import StackedUpdate
 from envs import UAVSearchEnv
+from envs.uav_search import INDUCTOR_OPTIONS
 
 EVAL_SEED_OFFSET = 1_000_003  # eval env seed = seed + offset: never the training stream
 ABSOLUTE_SEED_OFFSET = 2_000_029  # the absolute metric's episodes: neither of the above
-ENV_COMPILE = {"warmup": 1, "dynamic": False}
+ENV_COMPILE = {"warmup": 1, "dynamic": False, "options": INDUCTOR_OPTIONS}
 """`EnvBase.compile` kwargs for `compile_env=true`. warmup=1: the first call (straight
 after a reset) runs eagerly, dynamo traces the steady-state layout. dynamic=False: one
 static graph per batch size (the training and the evaluation env each get theirs).
 fullgraph is impossible: the decision to reset is data-dependent and the reset's draws
-run eagerly (README, "Compiled env")."""
+run eagerly (README, "Compiled env"). The options are the env's scalar-CPU ones, named
+here too because a TransformedEnv's `compile` is TorchRL's own."""
 
 
 class DivergenceError(RuntimeError):

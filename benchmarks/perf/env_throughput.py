@@ -2,14 +2,15 @@
 and a PettingZoo loop.
 
     python -m benchmarks.perf.env_throughput [--out bench_out/env_throughput.csv] [--quick]
-        [--no-compile] [--device cuda] [--profile]
+        [--no-compile] [--vectorised] [--device cuda] [--profile]
 
 For every (n_uavs, num_envs) cell, measured side by side in one process, their timed
 chunks interleaved (eager, compiled, raw, eager, ...) so a load change hits all alike:
 - eager: `UAVSearchEnv.step_and_maybe_reset` with pre-generated uniform random actions
   (the path a TorchRL collector takes, partial resets included);
 - compiled: the same env built with `compile=ENV_COMPILE`, i.e. TorchRL's
-  `EnvBase.compile` as `compile_env=true` uses it, warmed up by one whole episode (so the
+  `EnvBase.compile` as `compile_env=true` uses it (scalar C++ on CPU, the env's
+  `INDUCTOR_OPTIONS`; `--vectorised` adds a column with inductor's vectorised default), warmed up by one whole episode (so the
   step and the reset path are compiled) before timing; `compile_s` is that first
   episode's extra wall time over one at the timed rate. Dynamo's cache is reset per cell
   (inductor's on-disk cache is not: a config compiled before compiles faster);
@@ -76,6 +77,14 @@ CSV_COLUMNS = (
     "raw_steps_timed",
 )
 
+VECTORISED_COLUMNS = ("vectorised_env_steps_per_s", "scalar_over_vectorised")
+VECTORISED_TABLE = (
+    ("vectorised_env_steps_per_s", "vectorised env-steps/s", "{:>22,.0f}"),
+    ("scalar_over_vectorised", "scalar/vectorised", "{:>17.2f}"),
+)
+VECTORISED_COMPILE = {**ENV_COMPILE, "options": {"cpp.simdlen": None}}
+"""`--vectorised`: the compiled env with inductor's own CPU default (simdlen None: the
+widest vector ISA the CPU has, AVX2 here) instead of the env's scalar `INDUCTOR_OPTIONS`."""
 
 REALISM_AXES = {
     "plain": {},
@@ -233,22 +242,35 @@ def torchrl_stepper(env: UAVSearchEnv, actions: torch.Tensor) -> Callable[[int],
 
 
 def measure_cell(
-    config: EnvConfig, num_envs: int, seed: int, min_time, min_steps, compile_env, device
+    config: EnvConfig,
+    num_envs: int,
+    seed: int,
+    min_time,
+    min_steps,
+    compile_env,
+    device,
+    vectorised: bool = False,
 ) -> tuple[dict[str, Timing], float]:
-    """Fastest chunks of eager (and compiled) env and raw math; the compile time in s."""
+    """Fastest chunks of eager (and compiled, and with `vectorised` inductor's default
+    vectorised C++) env and raw math; the compile time in s."""
     actions = random_action_pool(num_envs, config.n_uavs, seed, device)
     make = {"num_envs": num_envs, "seed": seed, "config": config, "device": device}
     steps = {"eager": torchrl_stepper(UAVSearchEnv(**make), actions)}
     first_episode = float("nan")
     episode = config.t_limit + 1
-    if compile_env:
+    variants = {"compiled": ENV_COMPILE} if compile_env else {}
+    if compile_env and vectorised:
+        variants["vectorised"] = VECTORISED_COMPILE
+    if variants:
         torch._dynamo.reset()  # a fresh cache per cell: dynamo keeps 8 entries per code
-        steps["compiled"] = torchrl_stepper(UAVSearchEnv(**make, compile=ENV_COMPILE), actions)
+    for name, compile_kwargs in variants.items():
+        steps[name] = torchrl_stepper(UAVSearchEnv(**make, compile=compile_kwargs), actions)
         # One whole episode, so the compiled step and reset path are built before timing.
         start = time.perf_counter()
         for i in range(episode):
-            steps["compiled"](i)
-        first_episode = time.perf_counter() - start
+            steps[name](i)
+        if name == "compiled":
+            first_episode = time.perf_counter() - start
     raw = RawStepMath(config, num_envs, seed, device)
     steps["raw"] = lambda i: raw.step(actions[i % ACTION_POOL])
     timings = time_loops(steps, min_time, min_steps)
@@ -282,6 +304,7 @@ def run_grid(
     min_steps: int,
     compile_env: bool = True,
     device: str = "cpu",
+    vectorised: bool = False,
 ) -> list[dict[str, float]]:
     rows = []
     for n_uavs in n_uavs_grid:
@@ -290,7 +313,7 @@ def run_grid(
         pettingzoo = measure_pettingzoo(config, seed, min_time, min_steps)
         for num_envs in num_envs_grid:
             timings, compile_s = measure_cell(
-                config, num_envs, seed, min_time, min_steps, compile_env, device
+                config, num_envs, seed, min_time, min_steps, compile_env, device, vectorised
             )
             rate = {name: timing.rate * num_envs for name, timing in timings.items()}
             compiled = rate.get("compiled", float("nan"))
@@ -311,8 +334,11 @@ def run_grid(
                 "compiled_steps_timed": timings["compiled"].steps if compile_env else 0,
                 "raw_steps_timed": timings["raw"].steps,
             }
+            if vectorised:
+                row["vectorised_env_steps_per_s"] = rate["vectorised"]
+                row["scalar_over_vectorised"] = compiled / rate["vectorised"]
             rows.append(row)
-            print(text_table.row(TABLE, row), flush=True)
+            print(text_table.row(TABLE + (VECTORISED_TABLE if vectorised else ()), row), flush=True)
     return rows
 
 
@@ -423,6 +449,12 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
     parser.add_argument(
         "--no-compile", action="store_true", help="skip the compiled env (no compile time)"
     )
+    parser.add_argument(
+        "--vectorised",
+        action="store_true",
+        help="also time the compiled env with inductor's default vectorised C++ (not the "
+        "env's scalar INDUCTOR_OPTIONS), interleaved with the others",
+    )
     parser.add_argument("--device", default="cpu", help="cpu | cuda (envs and raw math)")
     parser.add_argument("--min-time", type=float, default=None, help="seconds per measurement")
     parser.add_argument("--min-steps", type=int, default=None, help="steps per measurement")
@@ -441,7 +473,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
         "steps per measurement"
     )
     warn_if_busy()
-    print(text_table.header(TABLE))
+    print(text_table.header(TABLE + (VECTORISED_TABLE if args.vectorised else ())))
     started = time.perf_counter()
     rows = run_grid(
         num_envs_grid,
@@ -451,8 +483,9 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
         min_steps,
         compile_env=not args.no_compile,
         device=args.device,
+        vectorised=args.vectorised,
     )
-    write_csv(args.out, CSV_COLUMNS, rows)
+    write_csv(args.out, CSV_COLUMNS + (VECTORISED_COLUMNS if args.vectorised else ()), rows)
     print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
     realism_out = args.out.with_name(f"{args.out.stem}_realism.csv")
     realism_envs = QUICK_NUM_ENVS[-1] if args.quick else 1024
