@@ -22,7 +22,7 @@ space  := $(subst ,, )
 TRIALS ?= 16
 
 .PHONY: install test lint format demo bench-env bench-scale bench-train smoke reproduce report tune lock clean benchmarl \
-	results-search-hparams-paper ablate tune-all
+	results-search-hparams-paper ablate tune-all results-long
 
 install: $(STAMP)
 
@@ -134,6 +134,22 @@ ablate: $(STAMP)
 	$(foreach override,$(ABLATION_OVERRIDES),$(ABLATION_TRAIN) algo=podqn $(override) && ) true
 	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
 	    --out results/ablations/$(SCENARIO) --algos $(ABLATION_ROWS)
+
+# SPEC §9's longer budget (issue 23): is a learner still improving at the default's end,
+# and does 4x the frames (`budget=long`) change the ranking? PODQN, its best ablation
+# variant (LONG_VARIANT, what `make ablate SCENARIO=unknown` found), QMIX, VDN and Dueling
+# DQN on `unknown` with 4 UAVs x 3 seeds, beside random, the references and the oracle at
+# the same budget (the report refuses mixed budgets), into results/grids/long/; report and
+# sample-efficiency curves in results/long/. Finished cells are skipped.
+LONG_LEARNERS ?= podqn,qmix,vdn,dueling_dqn
+LONG_VARIANT  ?= algo.front_end=linear
+LONG_TRAIN = $(PY) -m benchmarks.train -m env=unknown env.n_uavs=4 seed=0 'seeds=[0,1,2]' \
+    budget=long out_dir=results/grids threads=1 progress=false $(LAUNCH)
+results-long: $(STAMP)
+	$(LONG_TRAIN) algo=$(LONG_LEARNERS),$(ABLATION_ANCHORS)
+	$(LONG_TRAIN) algo=podqn $(LONG_VARIANT)
+	$(PY) -m benchmarks.report results/grids/long --seeds 0 1 2 --scenarios unknown --n-uavs 4 \
+	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) podqn@$(LONG_VARIANT)
 
 # A resumable Optuna study of one learner on one scenario (SPEC §7, §9; search by
 # default), then its trials CSV and best values under results/tuning/<scenario>/. Every
