@@ -36,10 +36,11 @@ T_LIMIT = 50
 # Rows start at staggered step counts, so episodes end at different steps: partial resets.
 STAGGER = torch.tensor([0, 0, 0, 10, 10, 20, 20, 20, 30, 40, 45, 49])
 FLOAT_TOL = {"atol": 1e-5, "rtol": 1e-5}
-"""|compiled - eager| <= atol + rtol * |eager| on every float output: inductor fuses and
-vectorises the float32 math differently from ATen. Measured (5 seeds x 150 steps x 64
-envs x 4 UAVs per config): observations and state within 1.4e-6, rewards within 1.8e-4
-per UAV and 3.7e-4 for the team and episode sums (values in the hundreds)."""
+"""|compiled - eager| <= atol + rtol * |eager| on every float output: inductor fuses the
+float32 math differently from ATen (and runs it as scalar C++, `INDUCTOR_OPTIONS`).
+Measured (5 seeds x 150 steps x 64 envs x 4 UAVs per config): observations and state
+within 1.9e-6, rewards within 2.4e-4 per UAV and 4.9e-4 for the team and episode sums
+(values in the hundreds)."""
 CONFIGS = {
     "paper": {"spawn": "corner", "layout": "fixed"},
     "search-local": {"spawn": "random", "layout": "fixed", "obs": "local"},
