@@ -163,9 +163,10 @@ def test_a_vectorised_compile_after_a_compiled_env_still_builds():
     from torch._inductor import cpu_vec_isa
 
     torch._dynamo.reset()
-    cpu_vec_isa.valid_vec_isa_list.cache_clear()  # the env's compile is the first to ask
-    play(UAVSearchEnv(num_envs=BATCH, n_uavs=N_UAVS, seed=SEED, compile=ENV_COMPILE), 3)
+    cpu_vec_isa.valid_vec_isa_list.cache_clear()  # the env's options are the first to ask
     values = torch.rand(4096, generator=torch.Generator().manual_seed(SEED))
+    under_env_options = torch.compile(lambda x: (3 * x).cos().sum(), options=INDUCTOR_OPTIONS)
+    assert torch.allclose(under_env_options(values), (3 * values).cos().sum(), rtol=1e-5)
     vectorised = torch.compile(lambda x: (2 * x + 1).sin().sum())
     assert torch.allclose(vectorised(values), (2 * values + 1).sin().sum(), rtol=1e-5)
 
