@@ -223,3 +223,13 @@ def test_env_throughput_quick_csv(tmp_path):
     assert [row["axis"] for row in realism] == list(env_throughput.REALISM_AXES)
     assert float(realism[0]["relative_to_plain"]) == 1.0
     assert all(float(row["env_steps_per_s"]) > 0 for row in realism)
+
+
+def test_env_throughput_refuses_vectorised_without_compile(capsys):
+    """`--vectorised` is a second compiled env: with `--no-compile` it is an argument
+    error that names both flags, before anything is measured."""
+    with pytest.raises(SystemExit) as error:
+        env_throughput.main(["--quick", "--no-compile", "--vectorised"])
+    assert error.value.code == 2
+    message = capsys.readouterr().err
+    assert "--vectorised" in message and "--no-compile" in message

@@ -10,8 +10,9 @@ chunks interleaved (eager, compiled, raw, eager, ...) so a load change hits all 
   (the path a TorchRL collector takes, partial resets included);
 - compiled: the same env built with `compile=ENV_COMPILE`, i.e. TorchRL's
   `EnvBase.compile` as `compile_env=true` uses it (scalar C++ on CPU, the env's
-  `INDUCTOR_OPTIONS`; `--vectorised` adds a column with inductor's vectorised default), warmed up by one whole episode (so the
-  step and the reset path are compiled) before timing; `compile_s` is that first
+  `INDUCTOR_OPTIONS`; `--vectorised` adds a column with inductor's vectorised default),
+  warmed up by one whole episode (so the step and the reset path are compiled) before
+  timing; `compile_s` is that first
   episode's extra wall time over one at the timed rate. Dynamo's cache is reset per cell
   (inductor's on-disk cache is not: a config compiled before compiles faster);
 - raw: the same rules called straight from `envs.dynamics` on plain tensors (move,
@@ -82,6 +83,8 @@ VECTORISED_TABLE = (
     ("vectorised_env_steps_per_s", "vectorised env-steps/s", "{:>22,.0f}"),
     ("scalar_over_vectorised", "scalar/vectorised", "{:>17.2f}"),
 )
+
+
 VECTORISED_COMPILE = {**ENV_COMPILE, "options": {"cpp.simdlen": None}}
 """`--vectorised`: the compiled env with inductor's own CPU default (simdlen None: the
 widest vector ISA the CPU has, AVX2 here) instead of the env's scalar `INDUCTOR_OPTIONS`."""
@@ -338,7 +341,7 @@ def run_grid(
                 row["vectorised_env_steps_per_s"] = rate["vectorised"]
                 row["scalar_over_vectorised"] = compiled / rate["vectorised"]
             rows.append(row)
-            print(text_table.row(TABLE + (VECTORISED_TABLE if vectorised else ()), row), flush=True)
+            print(text_table.row(grid_columns(vectorised)[0], row), flush=True)
     return rows
 
 
@@ -389,6 +392,13 @@ TABLE = (  # (column, title, format)
     ("pettingzoo_env_steps_per_s", "pettingzoo steps/s", "{:>18,.0f}"),
     ("compiled_vs_pettingzoo", "compiled x pettingzoo", "{:>21.1f}"),
 )
+
+
+def grid_columns(vectorised: bool) -> tuple[tuple, tuple[str, ...]]:
+    """The printed table and the CSV columns of a grid, with `--vectorised`'s or not."""
+    if vectorised:
+        return TABLE + VECTORISED_TABLE, CSV_COLUMNS + VECTORISED_COLUMNS
+    return TABLE, CSV_COLUMNS
 
 
 def warn_if_busy() -> None:
@@ -459,6 +469,9 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
     parser.add_argument("--min-time", type=float, default=None, help="seconds per measurement")
     parser.add_argument("--min-steps", type=int, default=None, help="steps per measurement")
     args = parser.parse_args(argv)
+    if args.vectorised and args.no_compile:
+        parser.error("--vectorised times a second compiled env; it cannot go with --no-compile")
+    table, csv_columns = grid_columns(args.vectorised)
 
     if args.threads is not None:
         torch.set_num_threads(args.threads)
@@ -473,7 +486,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
         "steps per measurement"
     )
     warn_if_busy()
-    print(text_table.header(TABLE + (VECTORISED_TABLE if args.vectorised else ())))
+    print(text_table.header(table))
     started = time.perf_counter()
     rows = run_grid(
         num_envs_grid,
@@ -485,7 +498,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:
         device=args.device,
         vectorised=args.vectorised,
     )
-    write_csv(args.out, CSV_COLUMNS + (VECTORISED_COLUMNS if args.vectorised else ()), rows)
+    write_csv(args.out, csv_columns, rows)
     print(f"{len(rows)} cells in {time.perf_counter() - started:.0f} s; CSV written to {args.out}")
     realism_out = args.out.with_name(f"{args.out.stem}_realism.csv")
     realism_envs = QUICK_NUM_ENVS[-1] if args.quick else 1024
