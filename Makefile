@@ -21,7 +21,7 @@ space  := $(subst ,, )
 
 TRIALS ?= 16
 
-.PHONY: install test lint format demo bench-env bench-scale bench-train smoke reproduce report tune lock clean benchmarl \
+.PHONY: install test lint format demo bench-env bench-scale bench-train bench-compile smoke reproduce report tune lock clean benchmarl \
 	results-search-hparams-paper ablate tune-all results-long
 
 install: $(STAMP)
@@ -58,6 +58,11 @@ bench-scale: $(STAMP)
 
 bench-train: $(STAMP)
 	$(PY) -m benchmarks.perf.train_throughput
+
+# Issue 26: where else torch.compile pays: each entry's greedy evaluation and each
+# learner's stacked update, eager vs compiled in one process (README "Where else compiling pays").
+bench-compile: $(STAMP)
+	$(PY) -m benchmarks.perf.compile_gains --out results/bench_compile/compile_gains.csv
 
 # Where a grid's cells run: LAUNCHER=joblib (JOBS cells at once on this machine, the
 # default), submitit_local (the Slurm code path, locally), slurm (conf/hydra/launcher/

@@ -44,6 +44,8 @@ LOSS_FUNCTIONS = ("l2", "smooth_l1", "l1")
 class LearnerConfig(AlgoConfig):
     """Hyperparameters every learner shares; the paper's Table 1 values by default."""
 
+    UPDATE_NOT_COMPILED: ClassVar[str] = ""
+
     lr: float = 1e-4
     """Adam learning rate (Table 1)."""
     gamma: float = 0.99
@@ -105,6 +107,9 @@ class RecurrentConfig(LearnerConfig):
     """GRU hidden size of the recurrent agents."""
 
     RULES: ClassVar[dict[str, Rule]] = {**LearnerConfig.RULES, "rnn_hidden": positive_int()}
+    # Dynamo breaks the recurrent loss's graph before its first op (a TensorDict
+    # isinstance it cannot resolve) and runs it eagerly: compiling would change nothing.
+    UPDATE_NOT_COMPILED: ClassVar[str] = "is recurrent (dynamo runs its loss eagerly)"
 
 
 class Algorithm(ABC):

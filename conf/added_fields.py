@@ -22,6 +22,8 @@ ADDED_DEFAULTS: dict[str, Any] = {
     # Not bit-identical to the eager env (its floats differ in the last bits), so a result
     # key; off, it is the eager env every committed run used.
     "compile_env": False,
+    # The compiled loss (not bit-identical either); off, every committed run's eager one.
+    "compile_update": False,
     # SPEC §8 (issue 24): the realism axes, every one off as the v2 env was.
     "env.detect_prob": 1.0,
     "env.detect_falloff": 0.0,

@@ -22,6 +22,8 @@ class AlgoConfig:
     """Registry name (`algos.registry.ALGORITHMS`); selects the algorithm class."""
 
     RULES: ClassVar[dict[str, Rule]] = {"name": Rule("str")}
+    UPDATE_NOT_COMPILED: ClassVar[str] = "has no update"
+    """Why `compile_update=true` cannot compile this entry's update ("" where it can)."""
 
     def validate(self) -> None:
         """Raise naming the first field whose value its rule does not allow."""

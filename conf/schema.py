@@ -122,6 +122,10 @@ class TrainConfig:
     """Compile the env's step_and_maybe_reset with torch.compile (TorchRL's
     `EnvBase.compile`) for collection and evaluation. Not bit-identical to eager (floats
     differ in the last bits), so it is a result key: see README, "Compiled env"."""
+    compile_update: bool = False
+    """Compile each update's loss (forward and backward; clipping and Adam stay eager)
+    with torch.compile. Pays for DQN and Double DQN, not for Dueling DQN or the recurrent
+    learners (README, "Where else compiling pays"); not bit-identical, so a result key."""
     stack_update: str = "vmap"
     """How seeds side by side share one update: vmap (one vmapped call) | loop (each seed's
     loss in turn, one backward). The same maths; floats may differ in the last bits."""
@@ -137,6 +141,7 @@ class TrainConfig:
         "progress": Rule("bool"),
         "overwrite": Rule("bool"),
         "compile_env": Rule("bool"),
+        "compile_update": Rule("bool"),
         "seeds": Rule("int_list", low=0),
         "stack_update": one_of(*STACK_UPDATES),
     }
@@ -156,6 +161,11 @@ class TrainConfig:
             raise ConfigValueError(
                 f"seed must be one of seeds={self.seeds} when seeds is given (it names the "
                 f"job's folder), got seed={self.seed}"
+            )
+        if self.compile_update and (why := self.algo.UPDATE_NOT_COMPILED):
+            raise ConfigValueError(
+                f"compile_update=true is for the feed-forward learners; algo={self.algo.name} "
+                f"{why}: leave compile_update=false"
             )
         try:
             self.env.validate()

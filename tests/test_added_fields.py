@@ -29,6 +29,7 @@ def added(section: str) -> dict:
 def test_added_defaults_are_podqns_table_1_values():
     assert {f"algo.{f}": getattr(PODQNConfig(), f) for f in ABLATIONS} == added("algo")
     assert ADDED_DEFAULTS["compile_env"] is TrainConfig().compile_env is False
+    assert ADDED_DEFAULTS["compile_update"] is TrainConfig().compile_update is False
 
 
 def test_added_env_defaults_are_every_realism_field_off():

@@ -189,12 +189,16 @@ def test_compiled_evaluation_through_transforms_equals_eager():
 
 
 def test_a_compiled_training_run_records_compile_env_in_its_identity(tmp_path):
-    """CI's compiled path end to end: a smoke run with compile_env=true trains, evaluates
-    and records the key, so its fingerprint is not the eager run's."""
-    cfg = compose_config("algo=dqn", "budget=smoke", "compile_env=true", "budget.num_envs=4")
+    """CI's compiled paths end to end: a smoke run with compile_env=true and
+    compile_update=true (the loss through torch.compile, tests/test_update_compile.py)
+    trains, evaluates and records both keys, so its fingerprint is not the eager run's."""
+    cfg = compose_config(
+        "algo=dqn", "budget=smoke", "compile_env=true", "compile_update=true", "budget.num_envs=4"
+    )
     summary = trainer.train(cfg, tmp_path)
     assert summary["status"] == "finished" and summary["updates"] > 0
-    assert yaml.safe_load((tmp_path / "config.yaml").read_text())["compile_env"] is True
+    recorded = yaml.safe_load((tmp_path / "config.yaml").read_text())
+    assert recorded["compile_env"] is True and recorded["compile_update"] is True
     eager = OmegaConf.to_container(
         compose_config("algo=dqn", "budget=smoke", "budget.num_envs=4", typed=False)
     )

@@ -121,11 +121,12 @@ class Cell:
         cfg, device = self.cfg, self.device
         if cfg.threads > 0:
             torch.set_num_threads(cfg.threads)
-        if cfg.compile_env:
+        if cfg.compile_env or cfg.compile_update:
             # Every compiled env shares TorchRL's step_and_maybe_reset code object, whose
             # dynamo cache holds 8 entries; past that, dynamo silently runs it eagerly. A
             # multirun job runs many configs in one process: each run starts from an
-            # empty cache, so it computes exactly what it computes alone.
+            # empty cache, so it computes exactly what it computes alone (the compiled
+            # update's loss code is shared across runs alike).
             torch._dynamo.reset()
         self.run.take_over()
         atomic_write_text(self.run.config, OmegaConf.to_yaml(self.config))

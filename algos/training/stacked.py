@@ -18,6 +18,10 @@ the GRU as one `nn.GRU` call, which is faster for one seed.
 Per seed: gradient clipping on the seed's own total norm, Adam (elementwise, so one
 Adam over stacked tensors is S independent ones), the target rule, and the divergence
 check.
+
+`compile=True` (`compile_update=true`) runs the loss, forward and backward, through
+`torch.compile`: 1.4-1.8x faster for DQN and Double DQN (README, "Where else compiling
+pays"); the rest of the step stays eager.
 """
 
 from __future__ import annotations
@@ -50,7 +54,8 @@ class StackedUpdate:
     """One gradient update of S seeds of one algorithm and config, vmapped over seeds."""
 
     def __init__(self, algo: Algorithm, cfg, loss_modules: Sequence, optimizers: Sequence,
-                 target_updaters: Sequence, vmap: bool | None = None):  # fmt: skip
+                 target_updaters: Sequence, vmap: bool | None = None,
+                 compile: bool = False):  # fmt: skip
         self.algo, self.config = algo, cfg.algo
         self.seeds = len(loss_modules)
         template = loss_modules[0]
@@ -75,6 +80,10 @@ class StackedUpdate:
         self.optimizer = torch.optim.Adam(self.leaves, lr=cfg.algo.lr)
         self._import_adam(loss_modules, optimizers)
         self.vmapped_losses = torch.vmap(self._loss, in_dims=(0, 0, 0))
+        self.seed_loss = self._loss
+        if compile:  # `compile_update`: the loss's forward and backward through inductor
+            self.vmapped_losses = torch.compile(self.vmapped_losses)
+            self.seed_loss = torch.compile(self._loss)
         self.vmap = self.seeds > 1 if vmap is None else bool(vmap) and self.seeds > 1
         """Whether `step` vmaps the loss over seeds; else each seed's loss is called
         directly, one after another in one graph (`mode`)."""
@@ -165,7 +174,7 @@ class StackedUpdate:
             return self.vmapped_losses(self.params, self.targets, batch)
         return torch.stack(
             [
-                self._loss(self.params[s], self.targets[s], {k: v[s] for k, v in batch.items()})
+                self.seed_loss(self.params[s], self.targets[s], {k: v[s] for k, v in batch.items()})
                 for s in range(self.seeds)
             ]
         )

@@ -133,6 +133,7 @@ def _stack(cells: list[Cell]) -> StackedUpdate | None:
         [cell.optimizer for cell in cells],
         [cell.target_updater for cell in cells],
         vmap=cells[0].cfg.stack_update == "vmap",
+        compile=cells[0].cfg.compile_update,
     )
 
 
