@@ -577,3 +577,23 @@ def test_summary_leaves_out_a_metric_the_sweep_cannot_define(tmp_path: Path) -> 
     text = (tmp_path / "summary.md").read_text()
     assert "**Targets found" in text and "**Normalised" not in text
     assert text.count("| DQN |") == 3  # targets, reward, success
+
+
+@pytest.mark.parametrize(
+    ("algo", "low", "high", "mark"),
+    [
+        ("podqn", 9.0, 11.0, " ↑"),
+        ("podqn@algo.front_end=linear", 9.0, 11.0, " ↑"),  # a variant is its learner's
+        ("dqn@hparams=paper", 5.0, 7.5, " ↓"),
+        ("dqn", 7.0, 9.0, ""),  # the CI holds random's mean
+        ("lawnmower", 9.0, 11.0, ""),  # references are not marked
+    ],
+)
+def test_a_learner_or_its_variant_is_marked_against_random(algo, low, high, mark):
+    from benchmarks.report.summary_table import versus_random
+
+    def cell(seeds: int) -> pd.Series:
+        return pd.Series({"ci_low": low, "ci_high": high, "n_seeds": seeds})
+
+    assert versus_random(algo, cell(3), random_mean=8.0) == mark
+    assert versus_random(algo, cell(1), random_mean=8.0) == ""  # one seed: no CI
