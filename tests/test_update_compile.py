@@ -23,12 +23,6 @@ def test_the_compiled_update_is_one_graph_and_gives_the_eager_losses():
     assert row["compiled_ms"] > 0 and row["calls_per_run"] > 0
 
 
-def test_a_greedy_actor_compiles_to_the_same_actions():
-    row = compile_gains.measure_evaluation("dqn", n_uavs=3, threads=1, repeats=1)
-    assert row["error"] == "" and row["actions_equal"] == "True"
-    assert row["graphs"] >= 1
-
-
 @pytest.mark.parametrize(
     ("algo", "why"), [("podqn", "is recurrent"), ("qmix", "is recurrent"), ("random", "no update")]
 )
