@@ -32,9 +32,8 @@ def versus_random(algo: str, targets: pd.Series, random_mean: float | None) -> s
     """' ↑' / ' ↓' when a learner's targets-found CI (`targets`: its cell's statistics)
     lies above / below random's mean in the same cell. A variant (`podqn@algo.x=y`) is
     its learner's."""
-    if (
-        algo.partition("@")[0] not in LEARNERS or random_mean is None or targets["n_seeds"] < 2
-    ):  # 1 seed: no CI
+    learner = algo.partition("@")[0]
+    if learner not in LEARNERS or random_mean is None or targets["n_seeds"] < 2:  # 1 seed: no CI
         return ""
     if targets["ci_low"] > random_mean:
         return " ↑"
