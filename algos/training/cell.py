@@ -17,7 +17,7 @@ import torch
 from omegaconf import OmegaConf
 from tqdm.auto import tqdm
 
-from algos.losses import Batch, batch_tensors
+from algos.losses import Batch
 from algos.registry import get_algorithm
 from algos.training.components import (
     ABSOLUTE_SEED_OFFSET,
@@ -33,7 +33,7 @@ from algos.training.components import (
     make_replay_buffer,
     replay_episodes,
     resolve_device,
-    sample_batch,
+    sample_tensors,
     with_transforms,
 )
 from algos.training.counters import Counters
@@ -228,7 +228,7 @@ class Cell:
     def sample(self) -> Batch:
         """One batch from this cell's buffer, as plain tensors (for `algos.training.stacked`)."""
         with self.rng():
-            return batch_tensors(sample_batch(self.algo, self.buffer, self.cfg), self.algo)
+            return sample_tensors(self.algo, self.buffer, self.cfg)
 
     def record(
         self, losses: Sequence[float], update_time: float, guard: PreemptionGuard, mode: str = ""

@@ -24,7 +24,7 @@ from torchrl.data import (
 from torchrl.envs import Compose, EnvBase, TransformedEnv
 
 from algos.base import Algorithm, LearnerConfig
-from algos.losses import batch_tensors
+from algos.losses import Batch, batch_tensors
 from algos.training.stacked import StackedUpdate
 from envs import UAVSearchEnv
 from envs.uav_search import INDUCTOR_OPTIONS
@@ -167,9 +167,14 @@ def sample_batch(algo: Algorithm, buffer, cfg) -> TensorDictBase:
     return batch
 
 
+def sample_tensors(algo: Algorithm, buffer, cfg) -> Batch:
+    """`sample_batch` as the plain tensors the loss reads (`algos.losses.batch_tensors`)."""
+    return batch_tensors(sample_batch(algo, buffer, cfg), algo)
+
+
 def update(algo: Algorithm, buffer, stack: StackedUpdate, cfg) -> float:
     """One seed's gradient step (`stack` over S = 1 seed: loss, backward, clip, Adam,
     target rule) on a batch of 32 episodes' worth of data from `buffer`; its loss. The
     training loop does the same per update, with each seed's batch."""
-    batch = batch_tensors(sample_batch(algo, buffer, cfg), algo)
+    batch = sample_tensors(algo, buffer, cfg)
     return stack.step({key: value.unsqueeze(0) for key, value in batch.items()})[0]

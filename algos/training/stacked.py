@@ -42,6 +42,12 @@ GROUPS = (  # (stacked group, the parameter holder's online params, its target p
 )
 
 
+def stack_batches(batches: Sequence[Batch]) -> Batch:
+    """The seeds' batches, one per seed, as the one `[S, ...]` batch `StackedUpdate.step`
+    takes."""
+    return {key: torch.stack([batch[key] for batch in batches]) for key in batches[0]}
+
+
 class SeedsDiverged(RuntimeError):
     """Some seeds' update had a non-finite loss or gradient norm; nothing was applied."""
 

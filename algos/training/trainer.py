@@ -19,13 +19,10 @@ import dataclasses
 import time
 from typing import Any
 
-import torch
-
-from algos.losses import Batch
 from algos.training.cell import Cell
 from algos.training.components import DivergenceError
 from algos.training.preemption import PreemptionGuard
-from algos.training.stacked import SeedsDiverged, StackedUpdate
+from algos.training.stacked import SeedsDiverged, StackedUpdate, stack_batches
 from conf.schema import TrainConfig
 
 __all__ = ["train", "train_seeds"]
@@ -92,7 +89,7 @@ def _train_side_by_side(
         for _ in range(due.pop() if due else 0):
             batches = [cell.sample() for cell in active]
             try:
-                step_losses = stack.step(_stacked(batches))
+                step_losses = stack.step(stack_batches(batches))
             except SeedsDiverged as diverged:
                 failures += _drop_failed(stack, active, diverged)
                 keep = [i for i in range(len(active)) if i not in diverged.seeds]
@@ -100,7 +97,7 @@ def _train_side_by_side(
                 stack = _stack(active)
                 if not active:
                     break
-                step_losses = stack.step(_stacked(batches))
+                step_losses = stack.step(stack_batches(batches))
             for cell, value in zip(active, step_losses, strict=True):
                 cell.state.updates += 1
                 losses[cell].append(value)
@@ -135,10 +132,6 @@ def _stack(cells: list[Cell]) -> StackedUpdate | None:
         vmap=cells[0].cfg.stack_update == "vmap",
         compile=cells[0].cfg.compile_update,
     )
-
-
-def _stacked(batches: list[Batch]) -> Batch:
-    return {key: torch.stack([batch[key] for batch in batches]) for key in batches[0]}
 
 
 def _drop_failed(stack: StackedUpdate, cells: list[Cell], diverged: SeedsDiverged) -> list:

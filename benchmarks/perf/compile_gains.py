@@ -1,6 +1,6 @@
 """Where else torch.compile pays (issue 26): a run's greedy evaluation, per registry
-entry, and the feed-forward learners' gradient update, eager against compiled side by
-side in one process.
+entry, and each learner's gradient update, eager against compiled side by side in one
+process.
 
     python -m benchmarks.perf.compile_gains [--algos dqn,lawnmower] [--n-uavs 3]
         [--threads 1] [--repeats 5] [--updates 30] [--seeds 3] [--quick]
@@ -14,7 +14,7 @@ side in one process.
   rollout over its timed one. `actions_equal`: both rollouts, same seed, chose the same
   action at every step of every row (the env is eager, so then the trajectories are the
   same). `net_s_per_run` is what compiling would save a default-budget run's
-  evaluations (`EVALUATIONS` of them, the final absolute-metric episodes left out, which
+  evaluations (`evaluations_per_run`; the final absolute-metric episodes left out, which
   run at another batch size and would compile again) minus one compile: above 0 it pays.
 - update (every learner): `StackedUpdate` over `--seeds` seeds, as a grid cell trains
   them, eager and with `compile=True` (what `compile_update=true` runs: its loss,
@@ -51,12 +51,11 @@ import torch
 import torch._dynamo
 from torch._dynamo.utils import counters
 
-from algos.losses import batch_tensors
 from algos.registry import ALGORITHMS, get_algorithm
 from algos.training import components
 from algos.training.evaluation import greedy_rollout
 from algos.training.run_folder import write_csv
-from algos.training.stacked import StackedUpdate
+from algos.training.stacked import StackedUpdate, stack_batches
 from benchmarks.perf.train_throughput import compose_config, parse_list
 from benchmarks.report import text_table
 
@@ -183,17 +182,15 @@ def measure_update(name: str, n_uavs: int, threads: int, updates: int, seeds: in
     counters.clear()  # the row's graphs and breaks are this compile's
     eager = StackedUpdate(algo, cfg, *copies)
     compiled = StackedUpdate(algo, cfg, *copies, compile=True)  # as `compile_update=true`
-    batches = []
-    for _ in range(updates + 1):
-        samples = [
-            batch_tensors(components.sample_batch(algo, buffer, cfg), algo) for _ in range(seeds)
-        ]
-        batches.append({key: torch.stack([s[key] for s in samples]) for key in samples[0]})
+    batches = [
+        stack_batches([components.sample_tensors(algo, buffer, cfg) for _ in range(seeds)])
+        for _ in range(updates + 1)
+    ]
     episodes = cfg.budget.total_frames // cfg.env.t_limit
     calls = int(episodes * cfg.algo.updates_per_episode)
     try:
-        first, compiled_losses = timed(lambda: compiled.step(batches[0]))
-        eager_losses = eager.step(batches[0])
+        first, _ = timed(lambda: compiled.step(batches[0]))
+        eager.step(batches[0])  # both stacks stay at the same point
         eager_times, compiled_times, diffs = [], [], []
         for batch in batches[1:]:
             t_eager, eager_losses = timed(lambda b=batch: eager.step(b))

@@ -66,11 +66,10 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 from torch.utils.flop_counter import FlopCounterMode
 
-from algos.losses import batch_tensors
 from algos.registry import ALGORITHMS, get_algorithm
 from algos.training import components
 from algos.training.run_folder import write_csv
-from algos.training.stacked import StackedUpdate
+from algos.training.stacked import StackedUpdate, stack_batches
 from benchmarks.perf.update_reference import ReferenceUpdate, TensorReplay
 from benchmarks.report import text_table
 from conf.schema import register_configs
@@ -170,10 +169,9 @@ def measure_updates(
         components.update(algo, buffer, single, cfg)
 
     def stacked() -> None:
-        samples = [
-            batch_tensors(components.sample_batch(algo, buffer, cfg), algo) for _ in range(seeds)
-        ]
-        stack.step({key: torch.stack([s[key] for s in samples]) for key in samples[0]})
+        stack.step(
+            stack_batches([components.sample_tensors(algo, buffer, cfg) for _ in range(seeds)])
+        )
 
     calls = {  # in this order, round after round
         "real": real,
