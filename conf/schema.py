@@ -95,7 +95,7 @@ class LoggerConfig:
         check_fields(self, "logger", self.RULES)
 
 
-STACK_UPDATES = ("vmap", "loop")
+STACK_UPDATES = ("auto", "vmap", "loop")
 
 
 @dataclass
@@ -126,9 +126,10 @@ class TrainConfig:
     """Compile each update's loss (forward and backward; clipping and Adam stay eager)
     with torch.compile. Pays for DQN and Double DQN, not for Dueling DQN or the recurrent
     learners (README, "Where else compiling pays"); not bit-identical, so a result key."""
-    stack_update: str = "vmap"
+    stack_update: str = "auto"
     """How seeds side by side share one update: vmap (one vmapped call) | loop (each seed's
-    loss in turn, one backward). The same maths; floats may differ in the last bits."""
+    loss in turn, one backward; the same maths, floats may differ in the last bits) | auto
+    (loop where the first update shows it bitwise equal to vmap and faster, else vmap)."""
     seeds: list[int] = field(default_factory=list)
     """Train these seeds side by side in this job (one update, see stack_update), each in its own
     seed<s> folder beside the job's, as single runs would write them; empty: just `seed`."""

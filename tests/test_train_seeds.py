@@ -9,11 +9,13 @@ import math
 import os
 import signal
 from pathlib import Path
+from types import SimpleNamespace
 
 import pytest
 import torch
 
 import algos.training.cell as cell_module
+import algos.training.stacked as stacked_module
 import algos.training.trainer as trainer
 from algos.losses import batch_tensors, gru_sequence
 from algos.registry import LEARNERS, get_algorithm
@@ -52,7 +54,8 @@ def test_each_seed_of_a_stacked_run_matches_its_single_run(algo, tmp_path):
         rows_one, rows_many = read_csv(one / "train.csv"), read_csv(many / "train.csv")
         assert [r["updates"] for r in rows_one] == [r["updates"] for r in rows_many]
         assert {r["update_mode"] for r in rows_one} == {"direct"}
-        assert {r["update_mode"] for r in rows_many} == {"vmap"}
+        # stack_update=auto: vmap unless loop proved bitwise vmap's (DQN) and faster
+        assert {r["update_mode"] for r in rows_many} in ({"vmap"}, {"loop"})
         assert int(rows_one[COMPARED_BATCHES - 1]["updates"]) == 48
         for a, b in zip(rows_one[:COMPARED_BATCHES], rows_many[:COMPARED_BATCHES], strict=True):
             assert math.isclose(float(a["loss"]), float(b["loss"]), rel_tol=1e-4), (seed, a, b)
@@ -90,6 +93,38 @@ def test_seeds_updated_one_after_another_train_as_the_vmapped_stack(algo, tmp_pa
                 assert math.isclose(a, b, rel_tol=1e-4), (seed, a, b)
         summaries = [json.loads((p[seed] / "summary.json").read_text()) for p in runs.values()]
         assert summaries[0]["fingerprint"] == summaries[1]["fingerprint"]
+
+
+@pytest.mark.parametrize("algo, chosen", [("dqn", "loop"), ("podqn", "vmap")])
+def test_auto_takes_loop_only_where_it_is_bitwise_vmap(algo, chosen, tmp_path, monkeypatch):
+    """stack_update=auto runs the first update both ways and keeps loop only where it gives
+    bitwise vmap's losses and gradients and is faster. On a clock where loop always costs
+    half as much, DQN (bitwise equal) takes loop and PODQN (last bits differ) stays vmap;
+    either way the whole run is vmap's, bit for bit, apart from wall times."""
+    clock = [0.0]
+    losses = stacked_module.StackedUpdate.losses
+
+    def timed_losses(self, batch):
+        clock[0] += 2.0 if self.vmap else 1.0
+        return losses(self, batch)
+
+    monkeypatch.setattr(stacked_module.StackedUpdate, "losses", timed_losses)
+    monkeypatch.setattr(stacked_module, "time", SimpleNamespace(perf_counter=lambda: clock[0]))
+    runs = {}
+    for mode in ("vmap", "auto"):
+        paths = {s: tmp_path / mode / f"seed{s}" for s in (0, 1)}
+        trainer.train_seeds(compose_config(f"algo={algo}", *SMOKE, f"stack_update={mode}"), paths)
+        runs[mode] = paths
+
+    def numbers(path: Path, name: str) -> list[dict[str, str]]:
+        timing = ("wall_time_s", "frames_per_s", "updates_per_s", "update_mode")
+        return [{k: v for k, v in r.items() if k not in timing} for r in read_csv(path / name)]
+
+    for seed in (0, 1):
+        vmap, auto = runs["vmap"][seed], runs["auto"][seed]
+        assert {r["update_mode"] for r in read_csv(auto / "train.csv")} == {chosen}
+        for name in ("train.csv", "eval.csv"):
+            assert numbers(auto, name) == numbers(vmap, name), (seed, name)
 
 
 def test_a_seed_trains_the_same_beside_any_other_seed(tmp_path):

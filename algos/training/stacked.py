@@ -19,6 +19,13 @@ Per seed: gradient clipping on the seed's own total norm, Adam (elementwise, so 
 Adam over stacked tensors is S independent ones), the target rule, and the divergence
 check.
 
+How the S seeds' losses run is `stack` (`stack_update`): `vmap`, `loop` (each seed's loss
+in turn, one backward: what S single updates cost, without the vmap machinery), or `auto`:
+at the first update, both ways on the same batch, kept as `loop` only if it gives bitwise
+the same losses and gradients as `vmap` (on CPU: DQN and Double DQN) and is faster there,
+so the choice changes a run's speed and never its numbers (README, "Stacked or one by
+one").
+
 `compile=True` (`compile_update=true`) runs the loss, forward and backward, through
 `torch.compile`: 1.4-1.8x faster for DQN and Double DQN (README, "Where else compiling
 pays"); the rest of the step stays eager.
@@ -27,6 +34,8 @@ pays"); the rest of the step stays eager.
 from __future__ import annotations
 
 import math
+import statistics
+import time
 from collections.abc import Sequence
 
 import torch
@@ -35,6 +44,10 @@ from torchrl.objectives import HardUpdate, SoftUpdate
 
 from algos.base import Algorithm
 from algos.losses import Batch, td_loss
+from conf.schema import STACK_UPDATES
+
+CHOICE_ROUNDS = 3
+"""`auto`'s timed calls of each way (after one that warms up and checks identity)."""
 
 GROUPS = (  # (stacked group, the parameter holder's online params, its target params)
     ("value", "value_network_params", "target_value_network_params"),
@@ -60,7 +73,7 @@ class StackedUpdate:
     """One gradient update of S seeds of one algorithm and config, vmapped over seeds."""
 
     def __init__(self, algo: Algorithm, cfg, loss_modules: Sequence, optimizers: Sequence,
-                 target_updaters: Sequence, vmap: bool | None = None,
+                 target_updaters: Sequence, stack: str = "vmap",
                  compile: bool = False):  # fmt: skip
         self.algo, self.config = algo, cfg.algo
         self.seeds = len(loss_modules)
@@ -90,9 +103,15 @@ class StackedUpdate:
         if compile:  # `compile_update`: the loss's forward and backward through inductor
             self.vmapped_losses = torch.compile(self.vmapped_losses)
             self.seed_loss = torch.compile(self._loss)
-        self.vmap = self.seeds > 1 if vmap is None else bool(vmap) and self.seeds > 1
+        if stack not in STACK_UPDATES:
+            raise ValueError(
+                f"stack_update={stack!r}: allowed values are {', '.join(STACK_UPDATES)}"
+            )
+        self.vmap = stack != "loop" and self.seeds > 1
         """Whether `step` vmaps the loss over seeds; else each seed's loss is called
         directly, one after another in one graph (`mode`)."""
+        self.choose = stack == "auto" and self.seeds > 1 and not compile
+        """`auto` (not compiled: that would compile both ways): choose at the first step."""
         # Seeds side by side run the vmapped ops even one after another (`loop`), so both
         # ways give the same numbers: only the single seed uses the fused nn.GRU.
         self.q.vmapped = self.seeds > 1
@@ -185,6 +204,32 @@ class StackedUpdate:
             ]
         )
 
+    def _choose(self, batch: Batch) -> None:
+        """`auto`: run the first batch's losses and gradients both ways (nothing applied);
+        keep `loop` where its numbers are bitwise vmap's and its median time lower."""
+        timed: dict[str, list[float]] = {"vmap": [], "loop": []}
+        for round_index in range(1 + CHOICE_ROUNDS):  # round 0 warms up and checks identity
+            outputs = {}
+            for mode in timed:  # alternating, so a change of load hits both ways
+                self.vmap = mode == "vmap"
+                start = time.perf_counter()
+                losses = self.losses(batch)
+                grads = torch.autograd.grad(losses.sum(), self.leaves)
+                if losses.is_cuda:
+                    torch.cuda.synchronize(losses.device)
+                outputs[mode] = [losses.detach(), *grads]
+                timed[mode].append(time.perf_counter() - start)
+            if round_index == 0:
+                identical = all(torch.equal(a, b) for a, b in zip(*outputs.values(), strict=True))
+                if not identical:
+                    break
+        median_ms = {mode: 1e3 * statistics.median(t[1:] or t) for mode, t in timed.items()}
+        self.vmap = not (identical and median_ms["loop"] < median_ms["vmap"])
+        self.choose = False
+        loop = f"loop {median_ms['loop']:.1f} ms" if identical else "loop not bitwise vmap's"
+        print(f"[stack_update=auto] {self.mode}: vmap {median_ms['vmap']:.1f} ms, {loop}"
+              f" (one update of {self.seeds} seeds)")  # fmt: skip
+
     # -- the update ------------------------------------------------------------------------
     def step(self, batch: dict[str, torch.Tensor]) -> list[float]:
         """One update of every seed on `batch` (each tensor `[S, ...]`); the seeds' losses.
@@ -192,6 +237,8 @@ class StackedUpdate:
         Raises `SeedsDiverged` (before any parameter moves) if a seed's loss or gradient
         norm is not finite.
         """
+        if self.choose:
+            self._choose(batch)
         losses = self.losses(batch)  # [S]
         self.optimizer.zero_grad(set_to_none=True)
         losses.sum().backward()  # seed s's loss reaches only seed s's slice

@@ -129,7 +129,7 @@ def _stack(cells: list[Cell]) -> StackedUpdate | None:
         [cell.loss_module for cell in cells],
         [cell.optimizer for cell in cells],
         [cell.target_updater for cell in cells],
-        vmap=cells[0].cfg.stack_update == "vmap",
+        stack=cells[0].cfg.stack_update,
         compile=cells[0].cfg.compile_update,
     )
 
