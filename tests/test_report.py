@@ -13,6 +13,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 from matplotlib.figure import Figure
+from omegaconf import OmegaConf
 
 from algos.registry import ALGORITHMS
 from benchmarks.report import build as report
@@ -567,6 +568,34 @@ def test_summary_marks_learners_whose_ci_excludes_randoms_mean(tmp_path: Path) -
     assert "↑" not in rows["Random"] and "↑" not in rows["Prior seek (ref.)"]  # not learners
     assert "4 UAVs" not in text  # no runs there: no column
     assert text.count("| Algorithm |") == 4  # targets, normalised score, reward, success
+
+
+def test_summary_titles_count_each_scenarios_targets_from_its_runs_files(tmp_path: Path) -> None:
+    """'of N' is read from the targets file each run's config.yaml names: 15 for Table 3,
+    45 for `large`'s file; none where a scenario's runs disagree or a file is gone."""
+    files = {"paper": "", "large": "large_targets.csv", "mixed": "", "gone": "nowhere.csv"}
+    for scenario, targets_file in files.items():
+        for seed in range(2):
+            run = make_run(tmp_path, "dqn", 3, seed, final_targets=9.0 + seed, scenario=scenario)
+            mixed = scenario == "mixed" and seed == 1
+            env = {
+                "n_uavs": 3,
+                "width": 100.0,
+                "height": 100.0,
+                "targets_file": "large_targets.csv" if mixed else targets_file,
+            }
+            config = OmegaConf.create({"algo": {"name": "dqn"}, "env": env})
+            (run / "config.yaml").write_text(OmegaConf.to_yaml(config))
+    build_report(tmp_path, algos=["dqn"], n_uavs=[3], reps=REPS)
+    text = (tmp_path / "summary.md").read_text()
+    sections = dict(part.split("\n", 1) for part in text.split("\n## ")[1:])
+    assert "**Targets found (of 15)**" in sections["paper"]
+    assert "**Success rate (all 15 found)**" in sections["paper"]
+    assert "**Targets found (of 45)**" in sections["large"]
+    assert "**Success rate (all 45 found)**" in sections["large"]
+    for scenario in ("mixed", "gone"):
+        assert "**Targets found**" in sections[scenario], scenario
+        assert "**Success rate (all found)**" in sections[scenario], scenario
 
 
 def test_summary_leaves_out_a_metric_the_sweep_cannot_define(tmp_path: Path) -> None:

@@ -74,6 +74,7 @@ from benchmarks.report.sweep_runs import (
     ReportError,
     RunKey,
     discover_runs,
+    targets_per_scenario,
 )
 from benchmarks.report.table4 import EVALUATIONS, NORMALISED, table4_frame, table4_markdown
 from conf.run_identity import canonical_label
@@ -342,7 +343,9 @@ def build_report(
     atomic_write_bytes(out_dir / "results.csv", _csv_bytes(results))
     atomic_write_bytes(out_dir / "table4.csv", _csv_bytes(table4))
     atomic_write_bytes(out_dir / "table4.md", markdown.encode("utf-8"))
-    summary_md = summary_markdown(table4, scenarios, algos, n_uavs, last_evals)
+    summary_md = summary_markdown(
+        table4, scenarios, algos, n_uavs, last_evals, targets_per_scenario(finished)
+    )
     atomic_write_bytes(out_dir / "summary.md", summary_md.encode("utf-8"))
     atomic_write_bytes(out_dir / "aggregate.csv", _csv_bytes(aggregate))
     atomic_write_bytes(out_dir / "aggregate.md", aggregate_md.encode("utf-8"))

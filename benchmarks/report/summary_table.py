@@ -11,7 +11,7 @@ its whole CI lies below: the learner issue's "above random, CI excluding random'
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 
 import pandas as pd
 
@@ -20,12 +20,13 @@ from benchmarks.report.paper_numbers import display_name
 from benchmarks.report.table4 import NORMALISED, format_cell
 
 SUMMARY_METRICS = (
-    ("targets_found", "Targets found (of 15)", 2),
+    ("targets_found", "Targets found{of}", 2),
     (NORMALISED, "Normalised score (0 = random, 1 = best reference)", 2),
     ("episode_reward", "Team episode reward", 0),
-    ("success_rate", "Success rate (all 15 found)", 2),
+    ("success_rate", "Success rate (all{n} found)", 2),
 )
-"""(metric, title, digits) of each summary table, in order."""
+"""(metric, title, digits) of each summary table, in order; a title's {of} / {n} become
+" (of 45)" / " 45" where the scenario's number of targets is known."""
 
 
 def versus_random(algo: str, targets: pd.Series, random_mean: float | None) -> str:
@@ -46,8 +47,10 @@ def summary_markdown(
     algos: Sequence[str],
     n_uavs: Sequence[int],
     last_evals: int,
+    n_targets: Mapping[str, int] | None = None,
 ) -> str:
-    """summary.md: per scenario, one table per metric of SUMMARY_METRICS."""
+    """summary.md: per scenario, one table per metric of SUMMARY_METRICS (`n_targets`: each
+    scenario's number of targets, for the titles)."""
     full = table.set_index(["scenario", "n_uavs", "evaluation", "metric", "statistic"])
     full = full.sort_index()
     lines = [
@@ -71,7 +74,11 @@ def summary_markdown(
         if not present:
             continue
         lines += ["", f"## {scenario}"]
-        for metric, title, digits in SUMMARY_METRICS:
+        count = (n_targets or {}).get(scenario)
+        for metric, template, digits in SUMMARY_METRICS:
+            title = template.format(
+                of=f" (of {count})" if count else "", n=f" {count}" if count else ""
+            )
             rows = []
             for algo in algos:
                 cells = [frame_of(scenario, n, metric)[algo] for n in present]

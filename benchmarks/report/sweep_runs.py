@@ -13,6 +13,8 @@ from __future__ import annotations
 import json
 import math
 import re
+import sys
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -206,3 +208,29 @@ def read_eval_curve(run_dir: Path) -> pd.DataFrame:
             curve[column] = math.nan
     curve = curve[list(EVAL_COLUMNS)].drop_duplicates("frames", keep="last").sort_values("frames")
     return curve.reset_index(drop=True)
+
+
+def target_count(run: FinishedRun) -> int | None:
+    """How many targets the run's env had: the rows of the targets file its config.yaml
+    names (the shipped Table 3 when empty). None when the file cannot be read here (a
+    path that only existed where the run trained)."""
+    from omegaconf import OmegaConf
+
+    from envs.config import ConfigError, EnvConfig
+
+    try:
+        recorded = OmegaConf.load(run.path / "config.yaml").env
+        env = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EnvConfig), recorded))
+        return len(env.load_targets()[0])
+    except (OSError, ValueError, ConfigError, AttributeError) as error:
+        print(f"warning: {run.path}: no target count ({error})", file=sys.stderr)
+        return None
+
+
+def targets_per_scenario(runs: Sequence[FinishedRun]) -> dict[str, int]:
+    """Each scenario's number of targets (summary.md's "of N"), where all its runs agree
+    and every one could be read."""
+    counts: dict[str, set[int | None]] = {}
+    for run in runs:
+        counts.setdefault(run.key.scenario, set()).add(target_count(run))
+    return {s: c.pop() for s, c in counts.items() if len(c) == 1 and None not in c}
