@@ -47,15 +47,15 @@ def single_and_stacked(algo: str, tmp_path: Path, seeds=(0, 1), extra=()):
 
 @pytest.mark.parametrize("algo", ["dqn", "dueling_dqn", "qmix", "podqn"])
 def test_each_seed_of_a_stacked_run_matches_its_single_run(algo, tmp_path):
-    singles, stacked = single_and_stacked(algo, tmp_path)
+    # the vmapped stack against single runs (auto's choice has its own test, below)
+    singles, stacked = single_and_stacked(algo, tmp_path, extra=["stack_update=vmap"])
     for seed in singles:
         one, many = singles[seed], stacked[seed]
         assert (one / "config.yaml").read_text() == (many / "config.yaml").read_text()
         rows_one, rows_many = read_csv(one / "train.csv"), read_csv(many / "train.csv")
         assert [r["updates"] for r in rows_one] == [r["updates"] for r in rows_many]
         assert {r["update_mode"] for r in rows_one} == {"direct"}
-        # stack_update=auto: vmap unless loop proved bitwise vmap's (DQN) and faster
-        assert {r["update_mode"] for r in rows_many} in ({"vmap"}, {"loop"})
+        assert {r["update_mode"] for r in rows_many} == {"vmap"}
         assert int(rows_one[COMPARED_BATCHES - 1]["updates"]) == 48
         for a, b in zip(rows_one[:COMPARED_BATCHES], rows_many[:COMPARED_BATCHES], strict=True):
             assert math.isclose(float(a["loss"]), float(b["loss"]), rel_tol=1e-4), (seed, a, b)

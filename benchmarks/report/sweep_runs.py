@@ -21,9 +21,11 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
+from omegaconf import OmegaConf
 
 from algos.registry import base_name
 from algos.training.run_folder import EVAL_COLUMNS, METRICS, RunFolder
+from envs.config import EnvConfig
 
 REQUIRED_VERSIONS = ("torch", "torchrl", "tensordict")
 _NUMBER = (int, float)
@@ -214,15 +216,11 @@ def target_count(run: FinishedRun) -> int | None:
     """How many targets the run's env had: the rows of the targets file its config.yaml
     names (the shipped Table 3 when empty). None when the file cannot be read here (a
     path that only existed where the run trained)."""
-    from omegaconf import OmegaConf
-
-    from envs.config import ConfigError, EnvConfig
-
     try:
         recorded = OmegaConf.load(run.path / "config.yaml").env
         env = OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(EnvConfig), recorded))
         return len(env.load_targets()[0])
-    except (OSError, ValueError, ConfigError, AttributeError) as error:
+    except (OSError, ValueError, AttributeError) as error:  # ConfigError is a ValueError
         print(f"warning: {run.path}: no target count ({error})", file=sys.stderr)
         return None
 
