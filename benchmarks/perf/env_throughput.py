@@ -37,12 +37,8 @@ miss the reset step; all paths start from the same phase, which keeps ratios fai
 from __future__ import annotations
 
 import argparse
-import cProfile
-import io
-import pstats
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
@@ -50,6 +46,17 @@ import torch
 
 from algos.training.components import ENV_COMPILE
 from algos.training.run_folder import write_csv
+from benchmarks.perf.stepping import (
+    ACTION_POOL,
+    REPEATS,
+    Timing,
+    profile_torchrl_step,
+    random_action_pool,
+    time_loop,
+    time_loops,
+    torchrl_stepper,
+    warn_if_busy,
+)
 from benchmarks.report import text_table
 from envs import EnvConfig, UAVSearchEnv, UAVSearchParallelEnv, dynamics
 
@@ -57,9 +64,6 @@ NUM_ENVS = (1, 64, 1024, 4096)
 N_UAVS = (3, 5, 20, 50)
 QUICK_NUM_ENVS = (1, 64)
 QUICK_N_UAVS = (3,)
-ACTION_POOL = 16  # distinct pre-generated action batches, cycled
-WARMUP_STEPS = 5
-REPEATS = 3  # timed chunks per measurement; the fastest is reported
 CSV_COLUMNS = (
     "n_uavs",
     "num_envs",
@@ -113,58 +117,6 @@ REALISM_TABLE = (
     ("env_steps_per_s", "torchrl env-steps/s", "{:>19,.0f}"),
     ("relative_to_plain", "x plain", "{:>7.2f}"),
 )
-
-
-@dataclass
-class Timing:
-    steps: int
-    seconds: float
-
-    @property
-    def rate(self) -> float:
-        return self.steps / self.seconds
-
-
-def time_loops(
-    steps: dict[str, Callable[[int], None]], min_time: float, min_steps: int, repeats=REPEATS
-) -> dict[str, Timing]:
-    """For each named step function, call it 0, 1, 2, ... and return its fastest chunk.
-
-    Chunks of the functions alternate (a, b, a, b, ...), so each side sees the same load.
-    Each chunk lasts at least min_time / repeats seconds and min_steps calls. The best
-    chunk, as in `timeit`, is the least disturbed by other processes on a shared machine.
-    """
-    index = dict.fromkeys(steps, WARMUP_STEPS)
-    for step in steps.values():
-        for i in range(WARMUP_STEPS):
-            step(i)
-    best: dict[str, Timing] = {}
-    for _ in range(repeats):
-        for name, step in steps.items():
-            count, start = 0, time.perf_counter()
-            while True:
-                step(index[name])
-                index[name], count = index[name] + 1, count + 1
-                elapsed = time.perf_counter() - start
-                if elapsed >= min_time / repeats and count >= min_steps:
-                    break
-            if name not in best or count / elapsed > best[name].rate:
-                best[name] = Timing(count, elapsed)
-    return best
-
-
-def time_loop(
-    step: Callable[[int], None], min_time: float, min_steps: int, repeats: int = REPEATS
-) -> Timing:
-    """`time_loops` of one function."""
-    return time_loops({"step": step}, min_time, min_steps, repeats)["step"]
-
-
-def random_action_pool(num_envs: int, n_uavs: int, seed: int, device="cpu") -> torch.Tensor:
-    """`[ACTION_POOL, B, n]` uniform actions, drawn before timing so no path pays for them."""
-    generator = torch.Generator().manual_seed(seed)
-    shape = (ACTION_POOL, num_envs, n_uavs)
-    return torch.randint(0, len(dynamics.YAW_DELTAS), shape, generator=generator).to(device)
 
 
 class RawStepMath:
@@ -230,18 +182,6 @@ class RawStepMath:
                 world["positions"], world["yaw"], world["targets"], world["found"], cfg, self.order
             )
         return obs, state, outcome.agent_reward
-
-
-def torchrl_stepper(env: UAVSearchEnv, actions: torch.Tensor) -> Callable[[int], None]:
-    """step(i): one `step_and_maybe_reset` of `env` with the i-th pooled action batch."""
-    tensordict = env.reset()
-
-    def step(i: int) -> None:
-        nonlocal tensordict
-        tensordict.set(("agents", "action"), actions[i % ACTION_POOL])
-        _, tensordict = env.step_and_maybe_reset(tensordict)
-
-    return step
 
 
 def measure_cell(
@@ -399,47 +339,6 @@ def grid_columns(vectorised: bool) -> tuple[tuple, tuple[str, ...]]:
     if vectorised:
         return TABLE + VECTORISED_TABLE, CSV_COLUMNS + VECTORISED_COLUMNS
     return TABLE, CSV_COLUMNS
-
-
-def warn_if_busy() -> None:
-    """Say so when other processes compete for the CPU: every rate is then a lower bound."""
-    # Checked before the run starts, so the load is not this benchmark's own.
-    load, cores = text_table.cpu_load()
-    if load > 0.5 * cores:
-        print(
-            f"warning: 1-min load average {load:.1f} on {cores} cores before the run; other "
-            "processes compete for the CPU, so the rates below are lower bounds"
-        )
-
-
-def profile_torchrl_step(num_envs: int = 4096, n_uavs: int = 3, steps: int = 100) -> None:
-    """Print where one `step_and_maybe_reset` spends its time (Python calls, then torch ops)."""
-    config = EnvConfig.from_kwargs(n_uavs=n_uavs)
-    env = UAVSearchEnv(num_envs=num_envs, seed=0, config=config)
-    actions = random_action_pool(num_envs, n_uavs, 0)
-    tensordict = env.reset()
-
-    def run(count: int) -> None:
-        nonlocal tensordict
-        for i in range(count):
-            tensordict.set(("agents", "action"), actions[i % ACTION_POOL])
-            _, tensordict = env.step_and_maybe_reset(tensordict)
-
-    run(WARMUP_STEPS)
-    profiler = cProfile.Profile()
-    profiler.enable()
-    run(steps)
-    profiler.disable()
-    text = io.StringIO()
-    stats = pstats.Stats(profiler, stream=text)
-    stats.sort_stats("cumulative").print_stats(r"uav_search|dynamics|common.py", 18)
-    print(f"\n== cProfile, {steps} x step_and_maybe_reset, num_envs={num_envs}, n_uavs={n_uavs}")
-    print("\n".join(line for line in text.getvalue().splitlines()[5:] if line.strip()))
-
-    with torch.profiler.profile(activities=[torch.profiler.ProfilerActivity.CPU]) as prof:
-        run(steps)
-    print(f"\n== torch.profiler, top ops by self CPU time over {steps} steps")
-    print(prof.key_averages().table(sort_by="self_cpu_time_total", row_limit=12))
 
 
 def main(argv: Sequence[str] | None = None) -> list[dict[str, float]]:

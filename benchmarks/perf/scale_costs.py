@@ -12,7 +12,7 @@ The parent runs the points one after another and collects the JSON line each pri
 
 - env: `step_and_maybe_reset` of the eager `UAVSearchEnv` (env=paper, corner spawn: the
   only spawn that places 100 UAVs on a 50 x 50 map) with uniform random actions, the
-  fastest of REPEATS chunks as in `benchmarks.perf.env_throughput`; `us_per_step` is one
+  fastest of REPEATS chunks as in `benchmarks.perf.stepping`; `us_per_step` is one
   batched step's wall time, `env_steps_per_s` = num_envs / that time;
 - update: one learner's `components.update` (sample, loss, backward, clip, Adam step)
   plus its target step, as the trainer runs it, at the default budget on env=paper with n
@@ -76,7 +76,7 @@ def _rss_mib() -> float:
 
 
 def env_point(n_uavs: int, num_envs: int, min_time: float, seed: int) -> dict:
-    from benchmarks.perf.env_throughput import random_action_pool, time_loop, torchrl_stepper
+    from benchmarks.perf.stepping import random_action_pool, time_loop, torchrl_stepper
     from envs import EnvConfig, UAVSearchEnv
 
     baseline = _rss_mib()
