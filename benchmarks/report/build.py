@@ -73,6 +73,8 @@ from benchmarks.report.sweep_runs import (
     PartialRun,
     ReportError,
     RunKey,
+    check_budgets,
+    check_fingerprints,
     discover_runs,
     targets_per_scenario,
 )
@@ -171,48 +173,6 @@ def normalised_scores(results: pd.DataFrame, group: str = "last") -> pd.Series:
     if results.empty:
         return pd.Series(dtype=float)
     return results.apply(score, axis=1).astype(float)
-
-
-def check_fingerprints(runs: Sequence[FinishedRun]) -> None:
-    """Refuse to average runs of one cell that were trained with different configs."""
-    first: dict[tuple[str, str, int], FinishedRun] = {}
-    for run in runs:
-        seen = first.setdefault(run.key.cell, run)
-        if seen.summary["fingerprint"] != run.summary["fingerprint"]:
-            raise ReportError(
-                f"cell {'/'.join(map(str, run.key.cell))} mixes configs: {seen.path} has "
-                f"fingerprint {seen.summary['fingerprint']}, {run.path} has "
-                f"{run.summary['fingerprint']}; re-run one of them, or report them apart"
-            )
-
-
-def budget_of(run: FinishedRun) -> tuple[int, tuple[int, ...]]:
-    """What a run's budget was, whatever its label: frames collected and when it was
-    evaluated (the evaluation schedule decides which evaluations the score averages)."""
-    return int(run.summary["frames"]), tuple(int(f) for f in run.curve["frames"])
-
-
-def _schedule(frames: tuple[int, ...]) -> str:
-    shown = ", ".join(map(str, frames[:4]))
-    return f"[{shown}{', ...' if len(frames) > 4 else ''}] ({len(frames)} evaluations)"
-
-
-def check_budgets(runs: Sequence[FinishedRun]) -> None:
-    """Refuse runs of different budgets in one report: frames and evaluation schedule are
-    compared, not the budget's label (`budget.name` is a label, `budget=tune
-    budget.name=smoke` is still 40,000 frames)."""
-    seen: dict[tuple[int, tuple[int, ...]], FinishedRun] = {}
-    for run in runs:
-        seen.setdefault(budget_of(run), run)
-    if len(seen) > 1:
-        listed = "; ".join(
-            f"{run.path} collected {frames} frames, evaluated at {_schedule(schedule)}"
-            for (frames, schedule), run in list(seen.items())[:3]
-        )
-        raise ReportError(
-            f"the sweep mixes {len(seen)} budgets: {listed}. Report them apart (--algos, "
-            "--scenarios, --n-uavs, --seeds) or pass --mixed-budgets to put them in one table"
-        )
 
 
 def _csv_bytes(frame: pd.DataFrame) -> bytes:

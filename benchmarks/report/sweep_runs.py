@@ -5,7 +5,9 @@ folders, where the scenario and algorithm levels may carry a variant suffix
 (`dqn@algo.lr=0.001`; see `conf/run_identity.py`). The run-folder format is the
 trainer's (`algos.training.run_folder`); a folder that does not follow it raises
 `CorruptRunError` naming the folder and what is wrong. A metric that a run folder
-predates reads as NaN, not as corruption; `targets_found` is required.
+predates reads as NaN, not as corruption; `targets_found` is required. Before runs are
+averaged, `check_fingerprints` refuses a cell that mixes configs and `check_budgets` a
+sweep that mixes budgets.
 """
 
 from __future__ import annotations
@@ -232,3 +234,46 @@ def targets_per_scenario(runs: Sequence[FinishedRun]) -> dict[str, int]:
     for run in runs:
         counts.setdefault(run.key.scenario, set()).add(target_count(run))
     return {s: c.pop() for s, c in counts.items() if len(c) == 1 and None not in c}
+
+
+# -- checks before runs are averaged together ---------------------------------------------
+def check_fingerprints(runs: Sequence[FinishedRun]) -> None:
+    """Refuse to average runs of one cell that were trained with different configs."""
+    first: dict[tuple[str, str, int], FinishedRun] = {}
+    for run in runs:
+        seen = first.setdefault(run.key.cell, run)
+        if seen.summary["fingerprint"] != run.summary["fingerprint"]:
+            raise ReportError(
+                f"cell {'/'.join(map(str, run.key.cell))} mixes configs: {seen.path} has "
+                f"fingerprint {seen.summary['fingerprint']}, {run.path} has "
+                f"{run.summary['fingerprint']}; re-run one of them, or report them apart"
+            )
+
+
+def budget_of(run: FinishedRun) -> tuple[int, tuple[int, ...]]:
+    """What a run's budget was, whatever its label: frames collected and when it was
+    evaluated (the evaluation schedule decides which evaluations the score averages)."""
+    return int(run.summary["frames"]), tuple(int(f) for f in run.curve["frames"])
+
+
+def _schedule(frames: tuple[int, ...]) -> str:
+    shown = ", ".join(map(str, frames[:4]))
+    return f"[{shown}{', ...' if len(frames) > 4 else ''}] ({len(frames)} evaluations)"
+
+
+def check_budgets(runs: Sequence[FinishedRun]) -> None:
+    """Refuse runs of different budgets in one report: frames and evaluation schedule are
+    compared, not the budget's label (`budget.name` is a label, `budget=tune
+    budget.name=smoke` is still 40,000 frames)."""
+    seen: dict[tuple[int, tuple[int, ...]], FinishedRun] = {}
+    for run in runs:
+        seen.setdefault(budget_of(run), run)
+    if len(seen) > 1:
+        listed = "; ".join(
+            f"{run.path} collected {frames} frames, evaluated at {_schedule(schedule)}"
+            for (frames, schedule), run in list(seen.items())[:3]
+        )
+        raise ReportError(
+            f"the sweep mixes {len(seen)} budgets: {listed}. Report them apart (--algos, "
+            "--scenarios, --n-uavs, --seeds) or pass --mixed-budgets to put them in one table"
+        )
