@@ -570,6 +570,23 @@ def test_summary_marks_learners_whose_ci_excludes_randoms_mean(tmp_path: Path) -
     assert text.count("| Algorithm |") == 4  # targets, normalised score, reward, success
 
 
+def test_summary_seed_counts_name_their_uav_counts(tmp_path: Path) -> None:
+    """With two UAV counts the seed column says which count each number is for: a
+    learner with no runs at 5 UAVs and 3 at 3 reads "0 / 3" under "Seeds (5 / 3 UAVs)"."""
+    for seed in range(3):
+        make_run(tmp_path, "random", 3, seed, final_targets=7.0 + seed, scenario="search")
+        make_run(tmp_path, "random", 5, seed, final_targets=8.0 + seed, scenario="search")
+        make_run(tmp_path, "dqn", 3, seed, final_targets=9.0 + seed, scenario="search")
+    build_report(tmp_path, algos=["random", "dqn"], n_uavs=[5, 3], reps=REPS)
+    targets = (tmp_path / "summary.md").read_text().split("**Targets found")[1]
+    header = next(line for line in targets.splitlines() if line.startswith("| Algorithm"))
+    assert header == "| Algorithm | 5 UAVs | 3 UAVs | Seeds (5 / 3 UAVs) |"
+    rows = {
+        line.split(" | ")[0][2:]: line for line in targets.splitlines() if line.startswith("| ")
+    }
+    assert rows["DQN"].endswith("| 0 / 3 |") and rows["Random"].endswith("| 3 / 3 |")
+
+
 def test_summary_titles_count_each_scenarios_targets_from_its_runs_files(tmp_path: Path) -> None:
     """'of N' is read from the targets file each run's config.yaml names: 15 for Table 3,
     45 for `large`'s file; none where a scenario's runs disagree or a file is gone."""

@@ -41,6 +41,14 @@ def versus_random(algo: str, targets: pd.Series, random_mean: float | None) -> s
     return " ↓" if targets["ci_high"] < random_mean else ""
 
 
+def seeds_header(n_uavs: Sequence[int]) -> str:
+    """The seed-count column's header; with several UAV counts it names them in column
+    order, so "0 / 3" reads as 0 runs at the first count and 3 at the second, not 0 of 3."""
+    if len(n_uavs) == 1:
+        return "Seeds"
+    return f"Seeds ({' / '.join(str(n) for n in n_uavs)} UAVs)"
+
+
 def summary_markdown(
     table: pd.DataFrame,
     scenarios: Sequence[str],
@@ -89,10 +97,15 @@ def summary_markdown(
                     randoms = [random_mean(scenario, n) for n in present]
                     marks = [versus_random(algo, c, r) for c, r in zip(cells, randoms, strict=True)]
                     texts = [t + m for t, m in zip(texts, marks, strict=True)]
-                seeds = "/".join(str(c["n_seeds"]) for c in cells)
+                seeds = " / ".join(str(c["n_seeds"]) for c in cells)
                 rows.append(f"| {display_name(algo)} | " + " | ".join(texts) + f" | {seeds} |")
             if rows:
                 columns = " | ".join(f"{n} UAVs" for n in present)
-                lines += ["", f"**{title}**", "", f"| Algorithm | {columns} | Seeds |"]
+                lines += [
+                    "",
+                    f"**{title}**",
+                    "",
+                    f"| Algorithm | {columns} | {seeds_header(present)} |",
+                ]
                 lines += ["|---|" + "---|" * (len(present) + 1), *rows]
     return "\n".join(lines) + "\n"
