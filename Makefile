@@ -157,7 +157,8 @@ results-long: $(STAMP)
 	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) podqn@$(LONG_VARIANT)
 
 # A resumable Optuna study of one learner on one scenario (SPEC §7, §9; search by
-# default), then its trials CSV and best values under results/tuning/<scenario>/. Every
+# default), then its trials CSV, best values and a copy of the study under
+# results/tuning/<scenario>/ (the copy is what a fresh clone continues). Every
 # learner gets the same TRIALS and search space (SPACE: conf/tune_space/, wide by
 # default; search's committed studies are narrow). ARGS passes more, e.g. --adopt, or a
 # variant's fixed overrides (algo.front_end=linear), which make a study of its own.

@@ -17,6 +17,12 @@ duration) and `<study>_best.yaml` (the best trial's `algo.*` values, the space, 
 `conf/hparams_by_scenario/tuned_<scenario>_<algo>.yaml`, which the env preset picks over
 `conf/algo/<algo>.yaml` (search's values, which stay the fallback of every scenario).
 
+The export holds a copy of the study's sqlite file too, and that copy is what a fresh
+clone continues: with no study under `<out>`, the exported one is copied there first.
+`--snapshot` exports an unfinished (even a running) study's file and trials CSV without
+running anything, so a study that outlasts a session can be committed and resumed; its
+best values are written only once the study has its `--trials`.
+
 The study is named after the learner and its fixed `algo.*` overrides, so a variant is a
 study of its own: `python -m benchmarks.tune podqn --scenario unknown algo.front_end=linear`
 is `podqn@front_end=linear`.
@@ -25,6 +31,7 @@ is `podqn@front_end=linear`.
 from __future__ import annotations
 
 import argparse
+import sqlite3
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -77,24 +84,54 @@ def study_space(out: Path, name: str) -> str | None:
     return None if study is None else study.user_attrs.get("space", LEGACY_SPACE)
 
 
-def _record_space(out: Path, name: str, space: str) -> None:
+def _record(out: Path, name: str, space: str, trials: int) -> None:
+    """The space searched, and the trial count asked for (so an export can tell a
+    finished study from one stopped part-way)."""
     study = optuna.create_study(
         study_name=name, storage=storage_url(out, name), direction="maximize", load_if_exists=True
     )
     study.set_user_attr("space", space)
+    study.set_user_attr("trials_planned", max(trials, study.user_attrs.get("trials_planned", 0)))
+
+
+def copy_study(source: Path, target: Path) -> None:
+    """Copy a sqlite study file through sqlite's backup API: a consistent copy even while
+    a sweep writes to the source (a plain file copy could catch it mid-transaction)."""
+    target.parent.mkdir(parents=True, exist_ok=True)
+    partial = target.with_name(target.name + ".partial")
+    partial.unlink(missing_ok=True)
+    reader, writer = sqlite3.connect(source), sqlite3.connect(partial)
+    try:
+        reader.backup(writer)
+    finally:
+        reader.close()
+        writer.close()
+    partial.replace(target)  # atomic: a reader sees the old copy or the whole new one
+
+
+def restore_committed(out: Path, name: str, export_dir: Path) -> bool:
+    """With no study under `out`, start from the exported one (a fresh clone continues
+    the committed study instead of starting another that its export would overwrite)."""
+    committed = export_dir / f"{name}.db"
+    if (out / f"{name}.db").is_file() or not committed.is_file():
+        return False
+    copy_study(committed, out / f"{name}.db")
+    return True
 
 
 def run_study(
     algo: str, scenario: str, space: str, trials: int, jobs: int, out: Path,
-    overrides: Sequence[str],
+    overrides: Sequence[str], export_dir: Path,
 ) -> int:  # fmt: skip
     """Launch the trials still to run; returns the sweep's exit status (0 if none to run)."""
     name = study_name(algo, overrides)
+    if restore_committed(out, name, export_dir):
+        print(f"[tune] {scenario}/{name}: continuing the exported study {export_dir / name}.db")
     recorded = study_space(out, name)
     if recorded is not None and recorded != space:
         raise SystemExit(
             f"[tune] {scenario}/{name}: the study was run with --space {recorded}; "
-            f"continue it with --space {recorded} (or start another with --out)"
+            f"continue it with --space {recorded} (or start another with --out and --export)"
         )
     done = finished_trials(out, name)
     remaining = trials - done
@@ -102,7 +139,7 @@ def run_study(
         print(f"[tune] {scenario}/{name}: {trials} trials already finished")
         return 0
     out.mkdir(parents=True, exist_ok=True)
-    _record_space(out, name, space)
+    _record(out, name, space, trials)
     command = [
         sys.executable, "-m", "benchmarks.train", "--config-name", "tune", "-m",
         f"algo={algo}", f"env={scenario}", f"tune_space={space}", f"out_dir={out}",
@@ -132,14 +169,20 @@ def _space_of(study: optuna.Study) -> dict:
     return dict(sorted(space.items()))
 
 
-def export(name: str, scenario: str, out: Path, export_dir: Path) -> dict:
-    """Write the trials CSV and the best values; return the best-values document."""
+def snapshot(name: str, scenario: str, out: Path, export_dir: Path) -> optuna.Study:
+    """Export the study's sqlite file and its trials CSV (every trial so far)."""
     study = _load(out, name)
     if study is None:
         raise SystemExit(f"[tune] {scenario}/{name}: no study under {out}")
+    copy_study(out / f"{name}.db", export_dir / f"{name}.db")
     frame = study.trials_dataframe()
-    export_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(export_dir / f"{name}_trials.csv", frame.to_csv(index=False))
+    return study
+
+
+def export(name: str, scenario: str, out: Path, export_dir: Path) -> dict:
+    """Snapshot the study, then write its best values; return the best-values document."""
+    study = snapshot(name, scenario, out, export_dir)
     complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     if not complete:
         raise SystemExit(f"[tune] {scenario}/{name}: no completed trial to export")
@@ -157,6 +200,7 @@ def export(name: str, scenario: str, out: Path, export_dir: Path) -> dict:
         "objective": "mean over tuning seeds of mean targets found over the last 5 evaluations",
         "best_value": float(best.value),
         "best_trial": best.number,
+        "trials_planned": study.user_attrs.get("trials_planned"),
         "trials_complete": len(complete),
         "trials_failed": sum(t.state == optuna.trial.TrialState.FAIL for t in study.trials),
         "trial_seconds_total": round(seconds, 1),
@@ -203,19 +247,30 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=Path("runs/tuning"))
     parser.add_argument("--export", type=Path, default=Path("results/tuning"))
     parser.add_argument("--adopt", action="store_true", help="write the scenario's defaults")
+    parser.add_argument(
+        "--snapshot", action="store_true",
+        help="export the study's file and trials CSV as they are now; run no trial",
+    )  # fmt: skip
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides, e.g. budget=smoke")
     args = parser.parse_intermixed_args(argv)
     if args.trials < 1 or args.jobs < 1:
         parser.error("--trials and --jobs must be >= 1")
     out = args.out.resolve() / args.scenario
+    export_dir = args.export / args.scenario
+    name = study_name(args.algo, args.overrides)
+    if args.snapshot:
+        done = finished_trials(out, name)
+        snapshot(name, args.scenario, out, export_dir)
+        print(f"[tune] {args.scenario}/{name}: {done} finished trials exported to {export_dir}")
+        return 0
     status = run_study(
-        args.algo, args.scenario, args.space, args.trials, args.jobs, out, args.overrides
-    )
+        args.algo, args.scenario, args.space, args.trials, args.jobs, out, args.overrides,
+        export_dir,
+    )  # fmt: skip
     if status != 0:
         print(f"[tune] the sweep exited with status {status}", file=sys.stderr)
         return status
-    name = study_name(args.algo, args.overrides)
-    document = export(name, args.scenario, out, args.export / args.scenario)
+    document = export(name, args.scenario, out, export_dir)
     print(yaml.safe_dump(document, sort_keys=False), end="")
     if args.adopt:
         print(f"[tune] adopted: {adopt(document).relative_to(ROOT)}")

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import optuna
 import pandas as pd
 import pytest
 import yaml
@@ -137,6 +138,8 @@ def test_a_study_resumes_to_its_trial_count_exports_and_adopts(tmp_path):
     assert best["best_value"] == pytest.approx(trials["value"].max())
     assert set(best["values"]) >= {"lr", "updates_per_episode", "batch_episodes", "target_update"}
     assert (best["scenario"], best["space"]) == ("unknown", "narrow")
+    assert (best["trials_planned"], best["trials_complete"]) == (3, 3)
+    assert tune.finished_trials(export / "unknown", "dqn") == 3  # the export holds the study
     assert best["distributions"]["updates_per_episode"] == {"choices": [0.5, 1, 2, 4, 8]}
     # Each trial trained both tuning seeds in its own folder, on the scenario asked for.
     assert len(list(out.glob("unknown/smoke@*/unknown/dqn@*/n3/seed100/summary.json"))) == 3
@@ -160,3 +163,51 @@ def test_adopt_refuses_a_variant_and_search():
         tune.adopt(document)
     with pytest.raises(SystemExit, match="conf/algo"):
         tune.adopt({**document, "study": "podqn", "scenario": "search"})
+
+
+def _dummy_study(out, name, values, space="wide", planned=24):
+    """A study file as a sweep leaves it, without training: trials with given values."""
+    out.mkdir(parents=True, exist_ok=True)
+    tune._record(out, name, space, planned)
+    study = optuna.load_study(study_name=name, storage=tune.storage_url(out, name))
+    for value in values:
+        trial = study.ask({"algo.lr": optuna.distributions.LogUniformDistribution(1e-4, 5e-3)})
+        study.tell(trial, value)
+    return study
+
+
+def test_a_snapshot_exports_an_unfinished_study_that_a_fresh_clone_continues(tmp_path):
+    """`--snapshot` copies the study file and its trials CSV but no best values (the study
+    is short of its trials); a clone with no study of its own starts from that copy,
+    so it resumes at the exported trial count instead of starting a study over."""
+    out, export = tmp_path / "runs" / "unknown", tmp_path / "results" / "unknown"
+    _dummy_study(out, "dqn", [9.0, 11.5])
+    argv = ["dqn", "--scenario", "unknown", "--out", str(tmp_path / "runs")]
+    assert tune.main([*argv, "--export", str(tmp_path / "results"), "--snapshot"]) == 0
+    assert not (export / "dqn_best.yaml").exists()
+    trials = pd.read_csv(export / "dqn_trials.csv")
+    assert trials["value"].tolist() == [9.0, 11.5]
+    assert (
+        optuna.load_study(study_name="dqn", storage=tune.storage_url(export, "dqn")).user_attrs[
+            "trials_planned"
+        ]
+        == 24
+    )
+
+    clone = tmp_path / "clone" / "unknown"
+    assert tune.restore_committed(clone, "dqn", export)
+    assert tune.finished_trials(clone, "dqn") == 2
+    assert tune.study_space(clone, "dqn") == "wide"
+    assert not tune.restore_committed(clone, "dqn", export)  # its own study is kept
+
+
+def test_a_committed_study_refuses_a_fresh_study_in_another_space(tmp_path):
+    """A clone asking for the `wide` space where the committed study searched `narrow`
+    is told to continue it or to use other folders, before any trial and before the
+    committed study's files could be overwritten."""
+    committed = tmp_path / "results" / "search"
+    _dummy_study(committed, "dqn", [12.0], space="narrow", planned=16)
+    argv = ["dqn", "--out", str(tmp_path / "runs"), "--export", str(tmp_path / "results")]
+    with pytest.raises(SystemExit, match="--space narrow"):
+        tune.main([*argv, "--trials", "17"])
+    assert tune.finished_trials(committed, "dqn") == 1
