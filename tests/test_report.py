@@ -270,6 +270,22 @@ def test_bootstrap_is_reproducible_and_leaves_numpy_alone() -> None:
     assert statistics.cell_statistics(values, REPS) == first
 
 
+def test_a_scenarios_report_expects_only_that_scenarios_uav_counts_and_variants(
+    tmp_path: Path,
+) -> None:
+    """One folder holds every grid: `large`'s 10-UAV cells and a variant trained on another
+    scenario are not expected runs of a report asked for `paper` alone."""
+    for seed in (0, 1):
+        make_run(tmp_path, "dqn", 3, seed, scenario="paper")
+        make_run(tmp_path, "dqn", 10, seed, scenario="large")
+        make_run(tmp_path, "podqn@algo.front_end=linear", 3, seed, scenario="large")
+    build_report(tmp_path, scenarios=["paper"], reps=REPS)
+    listed = (tmp_path / "missing.txt").read_text()
+    expected = len(ALGOS) * len(N_UAVS) * 2
+    assert listed.startswith(f"# {expected - 2} of {expected} expected runs not finished")
+    assert "n10" not in listed and "front_end" not in listed
+
+
 def test_missing_and_partial_runs_are_reported_by_name(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -208,17 +208,16 @@ def _select(
     """The requested grid's finished runs, and missing.txt written for the rest."""
     runs = discover_runs(sweep_dir)
     scenarios = list(scenarios or sorted({r.key.scenario for r in runs}))
+    # The default algorithms and UAV counts come from the requested scenarios' runs only:
+    # `large`'s 10- and 20-UAV cells in the same folder are not missing from `unknown`.
+    runs = [r for r in runs if r.key.scenario in scenarios]
     algos = (
         [canonical_label(a) for a in algos]
         if algos
         else _with_extras(ALGOS, (r.key.algo for r in runs))
     )
     n_uavs = list(n_uavs or _with_extras(N_UAVS, (r.key.n_uavs for r in runs)))
-    runs = [
-        r
-        for r in runs
-        if r.key.scenario in scenarios and r.key.algo in algos and r.key.n_uavs in n_uavs
-    ]
+    runs = [r for r in runs if r.key.algo in algos and r.key.n_uavs in n_uavs]
     seeds = sorted(seeds or {r.key.seed for r in runs})
     by_key = {r.key: r for r in runs if r.key.seed in seeds}
     grid = [
