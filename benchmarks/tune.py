@@ -119,6 +119,27 @@ def restore_committed(out: Path, name: str, export_dir: Path) -> bool:
     return True
 
 
+def _quoted(value: str) -> str:
+    """A Hydra override value in single quotes, read verbatim (`=`, `@`, `,` included)."""
+    return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
+
+
+def sweep_overrides(
+    algo: str, scenario: str, space: str, out: Path, name: str, trials: int, jobs: int,
+    done: int,
+) -> list[str]:  # fmt: skip
+    """The sweep's Hydra overrides for `trials` more trials of study `name`. Its name and
+    file are quoted: a variant's name holds `=` (`podqn@front_end=linear`), which Hydra's
+    override grammar would otherwise refuse as a second assignment."""
+    return [
+        f"algo={algo}", f"env={scenario}", f"tune_space={space}", f"out_dir={out}",
+        f"hydra.sweeper.study_name={_quoted(name)}", f"hydra.sweeper.n_trials={trials}",
+        f"hydra.sweeper.n_jobs={jobs}", f"hydra.launcher.n_jobs={jobs}",
+        f"hydra.sweeper.storage={_quoted(storage_url(out, name))}",
+        f"hydra.sweeper.sampler.seed={SAMPLER_SEED + done}",
+    ]  # fmt: skip
+
+
 def run_study(
     algo: str, scenario: str, space: str, trials: int, jobs: int, out: Path,
     overrides: Sequence[str], export_dir: Path,
@@ -142,11 +163,7 @@ def run_study(
     _record(out, name, space, trials)
     command = [
         sys.executable, "-m", "benchmarks.train", "--config-name", "tune", "-m",
-        f"algo={algo}", f"env={scenario}", f"tune_space={space}", f"out_dir={out}",
-        f"hydra.sweeper.study_name={name}", f"hydra.sweeper.n_trials={remaining}",
-        f"hydra.sweeper.n_jobs={jobs}", f"hydra.launcher.n_jobs={jobs}",
-        f"hydra.sweeper.storage={storage_url(out, name)}",
-        f"hydra.sweeper.sampler.seed={SAMPLER_SEED + done}", *overrides,
+        *sweep_overrides(algo, scenario, space, out, name, remaining, jobs, done), *overrides,
     ]  # fmt: skip
     print(f"[tune] {scenario}/{name}: {remaining} of {trials} trials to run ({space} space)")
     return subprocess.run(command, cwd=ROOT, check=False).returncode

@@ -211,3 +211,18 @@ def test_a_committed_study_refuses_a_fresh_study_in_another_space(tmp_path):
     with pytest.raises(SystemExit, match="--space narrow"):
         tune.main([*argv, "--trials", "17"])
     assert tune.finished_trials(committed, "dqn") == 1
+
+
+def test_a_variant_studys_name_and_file_survive_hydras_override_grammar(tmp_path):
+    """A variant's study name holds `=` (`podqn@front_end=linear`); unquoted, Hydra refused
+    the sweep ("mismatched input '='") before any trial ran."""
+    from hydra.core.override_parser.overrides_parser import OverridesParser
+
+    name = tune.study_name("podqn", ["algo.front_end=linear"])
+    overrides = tune.sweep_overrides("podqn", "unknown", "wide", tmp_path, name, 24, 1, 0)
+    parsed = {
+        o.key_or_group: o.value() for o in OverridesParser.create().parse_overrides(overrides)
+    }
+    assert parsed["hydra.sweeper.study_name"] == "podqn@front_end=linear"
+    assert parsed["hydra.sweeper.storage"] == tune.storage_url(tmp_path, name)
+    assert parsed["hydra.sweeper.n_trials"] == 24
