@@ -104,10 +104,10 @@ results-%:
 
 # `search` once more with the paper's Table 1 settings (`hparams=paper`), learners only:
 # each lands in <algo>@hparams=paper/ beside the tuned cell, and the report in
-# results/search-hparams-paper/ puts the two side by side (random and the reference
-# policies too: the normalised score is measured between them).
+# results/search-hparams-paper/ puts the two side by side (random, the reference
+# policies and the oracle too: the normalised score's ends and the ceiling).
 PAPER_PAIRS = random $(foreach a,$(subst $(comma),$(space),$(LEARNERS)),$(a) $(a)@hparams=paper) \
-    $(subst $(comma),$(space),$(shell $(PY) -m algos references))
+    $(filter-out random,$(subst $(comma),$(space),$(shell $(PY) -m algos non-learners)))
 LEARNERS = $(shell $(PY) -m algos learners)
 results-search-hparams-paper:
 	$(MAKE) reproduce SCENARIOS=search SEEDS=$(GRID_SEEDS_search) OUT=results/grids \
