@@ -15,7 +15,9 @@ space it started with (a resume with another is refused). Then it writes
 duration) and `<study>_best.yaml` (the best trial's `algo.*` values, the space, the cost).
 `--adopt` makes those values the scenario's defaults: it writes
 `conf/hparams_by_scenario/tuned_<scenario>_<algo>.yaml`, which the env preset picks over
-`conf/algo/<algo>.yaml` (search's values, which stay the fallback of every scenario).
+`conf/algo/<algo>.yaml` (search's values, which stay the fallback of every scenario),
+and moves the learner's committed cells on that scenario, trained with search's values,
+to their `hparams=search` folders (`benchmarks/rehome.py`).
 
 The export holds a copy of the study's sqlite file too, and that copy is what a fresh
 clone continues: with no study under `<out>`, the exported one is copied there first.
@@ -42,6 +44,7 @@ import yaml
 
 from algos.registry import LEARNERS
 from algos.training.run_folder import atomic_write_text
+from benchmarks.rehome import rehome
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = tuple(sorted(path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")))
@@ -291,6 +294,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(yaml.safe_dump(document, sort_keys=False), end="")
     if args.adopt:
         print(f"[tune] adopted: {adopt(document).relative_to(ROOT)}")
+        # The committed cells trained with search's values are now the hparams=search row.
+        rehome(ROOT / "results" / "grids", args.scenario, args.algo)
     return 0
 
 

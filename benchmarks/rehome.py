@@ -1,0 +1,132 @@
+"""Rehome committed cells after a scenario adopts its own tuned values (SPEC §9).
+
+`python -m benchmarks.tune <algo> --scenario <s> --adopt` makes
+`conf/hparams_by_scenario/tuned_<s>_<algo>.yaml` the learner's defaults on that scenario.
+Its committed cells, trained with `search`'s values, are then no longer what their
+folder's command gives, and `make results-<s>` would refuse them ("holds a run of another
+config"). They are exactly what `hparams=search` gives, the row that compares tuning once
+with tuning per scenario, so they move to that override's folder: `<algo>@hparams=search`,
+or `<algo>@algo.x=y,hparams=search` for a variant. Nothing moves unless composing the new
+folder's overrides gives every run's recorded config; a cell whose config the defaults
+still give stays.
+
+    python -m benchmarks.rehome unknown dueling_dqn [--grids results/grids] [--dry-run]
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from algos.registry import ALGORITHMS
+from conf.run_identity import INPUTS_KEY, config_differences, folder_variant, input_digests
+from conf.schema import register_configs
+
+ROOT = Path(__file__).resolve().parents[1]
+CONF_DIR = ROOT / "conf"
+COMPARISON = "hparams=search"
+"""The override that keeps search's values on every scenario (conf/hparams/search.yaml)."""
+
+
+def split_folder(name: str) -> tuple[str, list[str]]:
+    """`podqn@algo.front_end=linear,hparams=paper` -> ("podqn", [the two overrides])."""
+    base, _, variant = name.partition("@")
+    if "~" in variant:
+        raise ValueError(f"{name}: a shortened (hashed) folder name cannot be read back")
+    overrides: list[str] = []
+    for part in variant.split(",") if variant else []:
+        if "=" in part or not overrides:
+            overrides.append(part)
+        else:  # a comma inside a value, e.g. a list
+            overrides[-1] += f",{part}"
+    return base, overrides
+
+
+def cell_overrides(grids: Path, cell: Path) -> list[str]:
+    """The overrides that name a cell's folder `<budget>/<scenario>/<algo>/n<N>` (each
+    level with its variant suffix), as `make reproduce` passes them."""
+    budget, scenario, algo, count = cell.relative_to(grids).parts
+    overrides = []
+    for group, level in (("budget", budget), ("env", scenario), ("algo", algo)):
+        base, variant = split_folder(level)
+        overrides += [f"{group}={base}", *variant]
+    return [*overrides, f"env.n_uavs={count.removeprefix('n')}"]
+
+
+def composed_record(overrides: Sequence[str]) -> dict:
+    """The config a run of these overrides records in its config.yaml (the train side's
+    `RunCell`: the typed config as a plain dict, with the digests of the files it names)."""
+    cfg = OmegaConf.to_object(compose("config", overrides=list(overrides)))
+    record = OmegaConf.to_container(OmegaConf.structured(cfg))
+    if inputs := input_digests(cfg.input_files()):
+        record[INPUTS_KEY] = inputs
+    return record
+
+
+def _differs(cell: Path, overrides: Sequence[str]) -> bool:
+    """Whether any seed's recorded config differs from what `overrides` compose."""
+    for config in sorted(cell.glob("seed*/config.yaml")):
+        recorded = OmegaConf.to_container(OmegaConf.load(config))
+        seed = config.parent.name.removeprefix("seed")
+        if config_differences(recorded, composed_record([*overrides, f"seed={seed}"])):
+            return True
+    return False
+
+
+def rehome(
+    grids: Path, scenario: str, algo: str, dry_run: bool = False, conf_dir: Path = CONF_DIR
+) -> list[tuple[Path, Path]]:
+    """Move `algo`'s cells on `scenario` (every budget and variant) whose config today's
+    defaults (`conf_dir`) no longer give to their `hparams=search` folder; returns the
+    (from, to) pairs."""
+    register_configs(ALGORITHMS)
+    moves = []
+    with initialize_config_dir(config_dir=str(conf_dir), version_base="1.3"):
+        for cell in sorted(grids.glob("*/*/*/n*")):
+            _, level, name, _ = cell.relative_to(grids).parts
+            base, variant = split_folder(name)
+            if split_folder(level)[0] != scenario or base != algo or COMPARISON in variant:
+                continue
+            overrides = cell_overrides(grids, cell)
+            if not _differs(cell, overrides):
+                continue  # still what its folder's command gives
+            if _differs(cell, [*overrides, COMPARISON]):
+                raise SystemExit(
+                    f"[rehome] {cell}: its runs are neither today's defaults nor "
+                    f"{COMPARISON}'s; retrain it or move it by hand"
+                )
+            target = cell.parents[1] / f"{algo}{folder_variant([*variant, COMPARISON], 'algo')}"
+            target = target / cell.name
+            if target.exists():
+                raise SystemExit(f"[rehome] {target} exists; not merging {cell} into it")
+            moves.append((cell, target))
+    for source, target in moves:
+        print(f"[rehome] {source} -> {target}{' (dry run)' if dry_run else ''}")
+        if not dry_run:
+            target.parent.mkdir(parents=True, exist_ok=True)
+            source.rename(target)
+            if not any(source.parent.iterdir()):  # its last UAV count moved
+                source.parent.rmdir()
+    return moves
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.rehome", description=__doc__)
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("scenario", help="the env preset whose defaults changed")
+    parser.add_argument("algo", help="the learner whose defaults changed")
+    parser.add_argument("--grids", type=Path, default=ROOT / "results" / "grids")
+    parser.add_argument("--dry-run", action="store_true", help="list the moves only")
+    args = parser.parse_args(argv)
+    moves = rehome(args.grids, args.scenario, args.algo, args.dry_run)
+    print(f"[rehome] {len(moves)} cell(s) {'to move' if args.dry_run else 'moved'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
