@@ -24,7 +24,7 @@ from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
 from algos.registry import ALGORITHMS
-from conf.run_identity import INPUTS_KEY, config_differences, folder_variant, input_digests
+from conf.run_identity import config_differences, folder_variant, run_record
 from conf.schema import register_configs
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -59,13 +59,8 @@ def cell_overrides(grids: Path, cell: Path) -> list[str]:
 
 
 def composed_record(overrides: Sequence[str]) -> dict:
-    """The config a run of these overrides records in its config.yaml (the train side's
-    `RunCell`: the typed config as a plain dict, with the digests of the files it names)."""
-    cfg = OmegaConf.to_object(compose("config", overrides=list(overrides)))
-    record = OmegaConf.to_container(OmegaConf.structured(cfg))
-    if inputs := input_digests(cfg.input_files()):
-        record[INPUTS_KEY] = inputs
-    return record
+    """The config a run of these overrides records in its config.yaml."""
+    return run_record(OmegaConf.to_object(compose("config", overrides=list(overrides))))
 
 
 def _differs(cell: Path, overrides: Sequence[str]) -> bool:

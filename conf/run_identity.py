@@ -28,6 +28,7 @@ from typing import Any
 
 from hydra.core.override_parser.overrides_parser import OverridesParser
 from hydra.errors import HydraException
+from omegaconf import OmegaConf
 
 from conf.added_fields import without_added_defaults
 
@@ -71,6 +72,16 @@ def file_digest(path: str | Path) -> str:
 def input_digests(files: Mapping[str, str]) -> dict[str, str]:
     """{dotted config key: digest} for every named file ({"env.targets_file": path})."""
     return {key: file_digest(path) for key, path in sorted(files.items()) if path}
+
+
+def run_record(cfg: Any) -> dict[str, Any]:
+    """What a run of the typed config `cfg` records in its config.yaml: the config as a
+    plain dict, plus the digests of the files it names (their contents are part of what
+    the run is)."""
+    record = OmegaConf.to_container(OmegaConf.structured(cfg))
+    if inputs := input_digests(cfg.input_files()):
+        record[INPUTS_KEY] = inputs
+    return record
 
 
 def flatten(config: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:

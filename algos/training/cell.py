@@ -49,7 +49,7 @@ from algos.training.run_folder import (
 from algos.training.run_summary import make_summary
 from algos.training.training_log import make_logger
 from conf.resources import check_memory
-from conf.run_identity import INPUTS_KEY, fingerprint, input_digests
+from conf.run_identity import INPUTS_KEY, fingerprint, run_record
 from conf.schema import TrainConfig
 
 
@@ -67,10 +67,7 @@ class Cell:
         self.cfg = cfg
         self.device = resolve_device(cfg.device)
         self.run = RunFolder(run_path)
-        self.config = OmegaConf.to_container(OmegaConf.structured(cfg))
-        # The contents of every file the config names are part of what the run is.
-        if inputs := input_digests(cfg.input_files()):
-            self.config[INPUTS_KEY] = inputs
+        self.config = run_record(cfg)
         self.fingerprint = fingerprint(self.config)
         self.run.lock()  # released by release(); by the kernel if this process dies
         try:
