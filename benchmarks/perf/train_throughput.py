@@ -20,7 +20,8 @@ replay_episodes), so what is timed is what `train()` runs:
   copies of the learner's own modules and weights, sampling from the buffer's data
   pre-built as tensors. Both include sampling, so `real/ref` compares whole updates;
   the sampling alone is timed too (`components.sample_batch` vs the reference's index),
-  and `compute real/ref` compares the updates without it. Real and reference calls
+  and `compute real/ref` times both updates on one fixed, pre-sampled batch (measured,
+  not whole-update minus sampling, which noise can push below zero). Real and reference calls
   alternate, so a change of machine load hits both alike;
 - FLOPs: `gflop_per_update` counts the reference update's floating-point operations
   (`torch.utils.flop_counter`: the matmuls and convolutions of forward and backward,
@@ -168,6 +169,12 @@ def measure_updates(
     def real() -> None:
         components.update(algo, buffer, single, cfg)
 
+    # The compute share is timed on its own (one fixed batch, no sampling) rather than as
+    # update minus sampling: two independent medians subtracted went negative on a loaded
+    # CI machine.
+    fixed = {k: v.unsqueeze(0) for k, v in components.sample_tensors(algo, buffer, cfg).items()}
+    fixed_ref = replay.sample()
+
     def stacked() -> None:
         stack.step(
             stack_batches([components.sample_tensors(algo, buffer, cfg) for _ in range(seeds)])
@@ -178,6 +185,8 @@ def measure_updates(
         "reference": lambda: reference.step(replay.sample()),
         "sample": lambda: components.sample_batch(algo, buffer, cfg),
         "ref_sample": replay.sample,
+        "compute": lambda: single.step(fixed),
+        "ref_compute": lambda: reference.step(fixed_ref),
         "stacked": stacked,
     }
     times = {name: [] for name in calls}
@@ -199,9 +208,7 @@ def measure_updates(
         "real_over_ref": round(over, 2),
         "sample_ms": round(1e3 * t["sample"], 3),
         "ref_sample_ms": round(1e3 * t["ref_sample"], 3),
-        "compute_real_over_ref": round(
-            (t["real"] - t["sample"]) / max(t["reference"] - t["ref_sample"], 1e-9), 2
-        ),
+        "compute_real_over_ref": round(t["compute"] / t["ref_compute"], 2),
         "stacked_seeds": seeds,
         "stacked_updates_per_s": round(seeds / t["stacked"], 2),
         "stacked_speedup": round(seeds * t["real"] / t["stacked"], 2),
