@@ -13,7 +13,9 @@ so `--trials 16` twice runs 16 trials, and `--trials 24` later adds 8. A study k
 space it started with (a resume with another is refused). Then it writes
 `<export>/<scenario>/<study>_trials.csv` (every trial: values, parameters, state,
 duration) and `<study>_best.yaml` (the best trial's `algo.*` values, the space, the cost).
-`--adopt` makes those values the scenario's defaults: it writes
+`--adopt` then confirms the study (`benchmarks.confirm`: its best trials and the incumbent
+retrained on fresh seeds, since the best of many noisy trials overstates itself) and, if
+a trial wins there, makes its values the scenario's defaults: it writes
 `conf/hparams_by_scenario/tuned_<scenario>_<algo>.yaml`, which the env preset picks over
 `conf/algo/<algo>.yaml` (search's values, which stay the fallback of every scenario),
 and moves the learner's committed cells on that scenario, trained with search's values,
@@ -44,7 +46,6 @@ import yaml
 
 from algos.registry import LEARNERS
 from algos.training.run_folder import atomic_write_text
-from benchmarks.rehome import rehome
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = tuple(sorted(path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")))
@@ -245,11 +246,16 @@ def adopt(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
             "edit that file (a test checks it against results/tuning/search/)"
         )
     path = defaults_dir / f"tuned_{scenario}_{algo}.yaml"
+    confirmed = (
+        f", confirmed on fresh seeds at {document['confirm_mean']:.2f} ({algo}_confirm.yaml)"
+        if "confirm_mean" in document
+        else ""
+    )
     header = (
         "# @package algo\n"
-        f"# {algo}'s defaults on env={scenario} (SPEC §9): the best trial of\n"
-        f"# results/tuning/{scenario}/{algo}_best.yaml (objective {document['best_value']:.2f}, "
-        f"trial {document['best_trial']}), written by `benchmarks.tune --adopt`.\n"
+        f"# {algo}'s defaults on env={scenario} (SPEC §9): trial {document['best_trial']} of\n"
+        f"# results/tuning/{scenario}/{algo}_trials.csv (objective {document['best_value']:.2f}"
+        f"{confirmed}),\n# written by `benchmarks.confirm --adopt`.\n"
     )
     defaults_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, header + yaml.safe_dump(document["values"], sort_keys=True))
@@ -293,9 +299,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     document = export(name, args.scenario, out, export_dir)
     print(yaml.safe_dump(document, sort_keys=False), end="")
     if args.adopt:
-        print(f"[tune] adopted: {adopt(document).relative_to(ROOT)}")
-        # The committed cells trained with search's values are now the hparams=search row.
-        rehome(ROOT / "results" / "grids", args.scenario, args.algo)
+        from benchmarks import confirm  # it builds on this module
+
+        argv = [args.algo, "--scenario", args.scenario, "--out", str(args.out)]
+        return confirm.main([*argv, "--export", str(args.export), "--adopt", *args.overrides])
     return 0
 
 

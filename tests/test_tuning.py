@@ -52,21 +52,34 @@ def test_every_learner_has_a_committed_search_study(name):
 @pytest.mark.parametrize(
     "path", COMMITTED_STUDIES, ids=[f"{p.parent.name}/{p.stem}" for p in COMMITTED_STUDIES]
 )
-def test_a_learners_defaults_on_a_scenario_are_its_committed_studys_best_values(path):
-    """conf/algo/<name>.yaml holds search's values (SPEC §7); a scenario with a study of its
-    own has them in conf/hparams_by_scenario/, picked by the env preset (SPEC §9)."""
+def test_a_learners_defaults_on_a_scenario_are_its_committed_studys_values(path):
+    """conf/algo/<name>.yaml holds search's best values (SPEC §7). Another scenario's study
+    changes its defaults only through a confirmation its trial won (benchmarks.confirm):
+    then conf/hparams_by_scenario/ holds that trial's values, picked by the env preset
+    (SPEC §9); otherwise the scenario composes search's values."""
     best = yaml.safe_load(path.read_text())
     if best["study"] != best["algo"]:
         pytest.skip(f"{best['study']} is a variant: its values are overrides, not defaults")
-    algo = compose_config(f"algo={best['algo']}", f"env={best['scenario']}").algo
-    assert {key: getattr(algo, key) for key in best["values"]} == best["values"]
+    algo, scenario = best["algo"], best["scenario"]
+    composed = compose_config(f"algo={algo}", f"env={scenario}").algo
+    if scenario == "search":
+        assert {key: getattr(composed, key) for key in best["values"]} == best["values"]
+        return
+    verdict = path.with_name(f"{algo}_confirm.yaml")
+    decision = yaml.safe_load(verdict.read_text()) if verdict.is_file() else {"adopt": False}
+    if not decision["adopt"]:
+        assert composed == compose_config(f"algo={algo}", f"env={scenario}", "hparams=search").algo
+        return
+    (winner,) = [row for row in decision["candidates"] if row["label"] == decision["winner"]]
+    assert {key: getattr(composed, key) for key in winner["values"]} == winner["values"]
 
 
-def test_every_scenario_defaults_file_comes_from_a_committed_study():
+def test_every_scenario_defaults_file_comes_from_a_confirmation_its_trial_won():
     for path in tune.DEFAULTS_DIR.glob("tuned_*.yaml"):
         scenario, algo = path.stem.removeprefix("tuned_").rsplit("_", 1)
-        study = tune.ROOT / "results" / "tuning" / scenario / f"{algo}_best.yaml"
-        assert study.is_file(), f"{path.name} has no study {study}"
+        verdict = tune.ROOT / "results" / "tuning" / scenario / f"{algo}_confirm.yaml"
+        assert verdict.is_file(), f"{path.name} has no confirmation {verdict}"
+        assert yaml.safe_load(verdict.read_text())["adopt"], f"{verdict} kept the incumbent"
 
 
 def _scenario_defaults(tmp_path, *overrides):

@@ -1,0 +1,185 @@
+"""Confirm a finished study on fresh seeds before its values become defaults (SPEC §9).
+
+    python -m benchmarks.confirm dueling_dqn --scenario unknown [--top 3] [--adopt]
+                                 [--out runs/tuning] [--export results/tuning]
+                                 [hydra overrides ...]
+
+A study's best trial overstates itself: it is the maximum of 24 noisy two-seed scores
+(the winner's curse), and on `unknown` the first finished study's best (12.37) sat within
+the two tuning seeds' spread of the values it would replace (12.08: 11.89 / 12.26). So a
+study's values are adopted only after a second, small experiment that does not select on
+its own noise: the study's `--top` best trials and the incumbent (what the scenario
+composes today, without overrides: search's values unless a scenario file was adopted
+before) each train on the confirmation seeds 200-202, disjoint from the tuning seeds
+(100, 101) and from the reporting seeds (0-4), at the study's own `tune` budget. The
+highest confirmed mean wins; a trial's values are adopted only if they beat the
+incumbent there, and otherwise the scenario keeps what it has.
+
+It writes `<export>/<scenario>/<study>_confirm.csv` (one row per candidate and seed) and
+`<study>_confirm.yaml` (each candidate's values and scores, the winner, the decision).
+Each candidate trains in `<out>/<scenario>/confirm/<study>/<candidate>/`, so an
+interrupted confirmation resumes (finished seeds are skipped). `--adopt` then writes the
+winner's values as the scenario's defaults (`benchmarks.tune.adopt`) and moves the
+learner's committed cells trained with the old values to their `hparams=search` folders.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import subprocess
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+
+import optuna
+import pandas as pd
+import yaml
+
+from algos.registry import LEARNERS
+from algos.training.run_folder import RunFolder, atomic_write_text
+from benchmarks import tune
+from benchmarks.rehome import rehome
+
+CONFIRM_SEEDS = (200, 201, 202)
+"""Disjoint from the tuning seeds (conf/tune.yaml: 100, 101) and the reporting seeds (0-4)."""
+INCUMBENT = "incumbent"
+
+
+def candidates(study: optuna.Study, top: int) -> list[dict]:
+    """The incumbent, then the study's `top` best completed trials (best first)."""
+    complete = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
+    best = sorted(complete, key=lambda t: (-t.value, t.number))[:top]
+    rows = [{"label": INCUMBENT, "trial": None, "study_value": None, "values": {}}]
+    for trial in best:
+        values = {k.removeprefix("algo."): v for k, v in sorted(trial.params.items())}
+        rows.append(
+            {"label": f"trial{trial.number}", "trial": trial.number,
+             "study_value": float(trial.value), "values": values}
+        )  # fmt: skip
+    return rows
+
+
+def train_command(algo: str, scenario: str, out_dir: Path, values: dict, overrides) -> list:
+    """One stacked run of the confirmation seeds with `values` as `algo.*` overrides."""
+    seeds = ",".join(str(seed) for seed in CONFIRM_SEEDS)
+    return [
+        sys.executable, "-m", "benchmarks.train", "--config-name", "tune",
+        f"algo={algo}", f"env={scenario}", f"out_dir={out_dir}",
+        f"seed={CONFIRM_SEEDS[0]}", f"seeds=[{seeds}]",
+        *(f"algo.{key}={value!r}" for key, value in values.items()), *overrides,
+    ]  # fmt: skip
+
+
+def scores(out_dir: Path) -> dict[int, float]:
+    """Each finished confirmation seed's score (SPEC §7's last-5 mean) under `out_dir`."""
+    found = {}
+    for seed in CONFIRM_SEEDS:
+        runs = [p.parent for p in out_dir.glob(f"**/seed{seed}/summary.json")]
+        if len(runs) > 1:
+            raise SystemExit(f"[confirm] {out_dir} holds {len(runs)} runs of seed {seed}")
+        if runs:
+            found[seed] = RunFolder(runs[0]).score()
+    return found
+
+
+def confirm(
+    algo: str, scenario: str, top: int, out: Path, export_dir: Path, overrides: Sequence[str]
+) -> dict:
+    """Train every candidate on the confirmation seeds; write and return the decision."""
+    name = tune.study_name(algo, overrides)
+    study = tune._load(out, name)
+    if study is None:
+        raise SystemExit(f"[confirm] {scenario}/{name}: no study under {out} (run tune first)")
+    planned = study.user_attrs.get("trials_planned", 0)
+    done = sum(t.state in tune.DONE_STATES for t in study.trials)
+    if done < planned:
+        raise SystemExit(
+            f"[confirm] {scenario}/{name}: {done} of {planned} trials finished; "
+            "confirm a study once it has all its trials"
+        )
+    rows = candidates(study, top)
+    for row in rows:
+        folder = out / "confirm" / name / row["label"]
+        print(f"[confirm] {scenario}/{name}: {row['label']} on seeds {list(CONFIRM_SEEDS)}")
+        command = train_command(algo, scenario, folder, row["values"], overrides)
+        status = subprocess.run(command, cwd=tune.ROOT, check=False).returncode
+        row["confirm_scores"] = scores(folder)
+        if status != 0 or len(row["confirm_scores"]) != len(CONFIRM_SEEDS):
+            raise SystemExit(f"[confirm] {row['label']}: training exited with status {status}")
+        row["confirm_mean"] = statistics.fmean(row["confirm_scores"].values())
+    winner = max(rows, key=lambda row: (row["confirm_mean"], row["label"] == INCUMBENT))
+    document = {
+        "algo": algo, "study": name, "scenario": scenario, "seeds": list(CONFIRM_SEEDS),
+        "rule": "highest mean over the confirmation seeds; the incumbent wins ties",
+        "winner": winner["label"], "adopt": winner["label"] != INCUMBENT,
+        "candidates": rows,
+    }  # fmt: skip
+    table = pd.DataFrame(
+        [
+            {
+                "candidate": row["label"],
+                "trial": row["trial"],
+                "study_value": row["study_value"],
+                "seed": seed,
+                "score": score,
+            }
+            for row in rows
+            for seed, score in row["confirm_scores"].items()
+        ]
+    )
+    atomic_write_text(export_dir / f"{name}_confirm.csv", table.to_csv(index=False))
+    text = yaml.safe_dump(document, sort_keys=False)
+    atomic_write_text(export_dir / f"{name}_confirm.yaml", text)
+    return document
+
+
+def adopt_confirmed(document: dict, defaults_dir: Path = tune.DEFAULTS_DIR) -> Path | None:
+    """Write the confirmed winner's values as the scenario's defaults (None: it kept them)."""
+    if not document["adopt"]:
+        return None
+    winner = next(row for row in document["candidates"] if row["label"] == document["winner"])
+    best = {
+        "algo": document["algo"], "study": document["study"], "scenario": document["scenario"],
+        "best_value": winner["study_value"], "best_trial": winner["trial"],
+        "confirm_mean": winner["confirm_mean"], "values": winner["values"],
+    }  # fmt: skip
+    return tune.adopt(best, defaults_dir)
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m benchmarks.confirm", description=__doc__)
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.add_argument("algo", choices=LEARNERS, help="the learner whose study to confirm")
+    parser.add_argument("--scenario", choices=tune.SCENARIOS, default="unknown", help="env preset")
+    parser.add_argument("--top", type=int, default=3, help="best trials confirmed")
+    parser.add_argument("--out", type=Path, default=Path("runs/tuning"))
+    parser.add_argument("--export", type=Path, default=Path("results/tuning"))
+    parser.add_argument("--adopt", action="store_true", help="write the winner as the default")
+    parser.add_argument(
+        "overrides", nargs="*", help="the study's fixed overrides, e.g. budget=smoke"
+    )
+    args = parser.parse_intermixed_args(argv)
+    if args.top < 1:
+        parser.error("--top must be >= 1")
+    out = args.out.resolve() / args.scenario
+    export_dir = args.export / args.scenario
+    tune.restore_committed(out, tune.study_name(args.algo, args.overrides), export_dir)
+    document = confirm(args.algo, args.scenario, args.top, out, export_dir, args.overrides)
+    for row in document["candidates"]:
+        shown = " / ".join(f"{score:.2f}" for score in row["confirm_scores"].values())
+        study = "" if row["study_value"] is None else f" (study {row['study_value']:.2f})"
+        print(f"[confirm] {row['label']:>10}{study}: {row['confirm_mean']:.2f} ({shown})")
+    print(f"[confirm] winner: {document['winner']}")
+    if args.adopt:
+        written = adopt_confirmed(document)
+        if written is None:
+            print(f"[confirm] {args.algo} keeps its defaults on {args.scenario}")
+        else:
+            print(f"[confirm] adopted: {written.relative_to(tune.ROOT)}")
+            rehome(tune.ROOT / "results" / "grids", args.scenario, args.algo)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,80 @@
+"""Confirmation before adoption: a finished study's best trials and the incumbent retrain
+on fresh seeds, the highest confirmed mean wins, and only a winning trial is adopted."""
+
+from __future__ import annotations
+
+import optuna
+import pandas as pd
+import pytest
+import yaml
+
+from benchmarks import confirm, tune
+from tests.conftest import compose_config
+
+SMOKE = ["budget=smoke", "budget.total_frames=800"]
+LR = optuna.distributions.LogUniformDistribution(1e-4, 5e-3)
+
+
+def _study(out, values, planned):
+    """A study file as a sweep leaves it, without training: trials of given values."""
+    out.mkdir(parents=True, exist_ok=True)
+    tune._record(out, "dqn", "wide", planned)
+    study = optuna.load_study(study_name="dqn", storage=tune.storage_url(out, "dqn"))
+    for value in values:
+        study.tell(study.ask({"algo.lr": LR}), value)
+    return study
+
+
+def test_candidates_are_the_incumbent_then_the_best_trials_best_first(tmp_path):
+    study = _study(tmp_path, [9.0, 12.5, 11.0, 12.5], planned=4)
+    rows = confirm.candidates(study, top=3)
+    assert [row["label"] for row in rows] == ["incumbent", "trial1", "trial3", "trial2"]
+    assert rows[0]["values"] == {} and rows[1]["study_value"] == 12.5
+    assert rows[1]["values"] == {"lr": study.trials[1].params["algo.lr"]}
+
+
+def test_an_unfinished_study_is_not_confirmed(tmp_path):
+    _study(tmp_path / "unknown", [9.0, 10.0], planned=24)
+    with pytest.raises(SystemExit, match="2 of 24 trials"):
+        confirm.confirm("dqn", "unknown", 1, tmp_path / "unknown", tmp_path / "export", [])
+
+
+@pytest.mark.xdist_group("sweep")
+def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_path):
+    runs, export = tmp_path / "runs", tmp_path / "results"
+    study = _study(runs / "unknown", [8.0, 11.0], planned=2)
+    argv = ["dqn", "--scenario", "unknown", "--top", "1", "--out", str(runs)]
+    assert confirm.main([*argv, "--export", str(export), *SMOKE]) == 0
+    document = yaml.safe_load((export / "unknown" / "dqn_confirm.yaml").read_text())
+    assert [row["label"] for row in document["candidates"]] == ["incumbent", "trial1"]
+    table = pd.read_csv(export / "unknown" / "dqn_confirm.csv")
+    assert sorted(table["seed"].unique()) == list(confirm.CONFIRM_SEEDS)
+    assert table.groupby("candidate").size().to_dict() == {"incumbent": 3, "trial1": 3}
+    means = table.groupby("candidate")["score"].mean()
+    for row in document["candidates"]:
+        assert row["confirm_mean"] == pytest.approx(means[row["label"]])
+        assert set(row["confirm_scores"]) == set(confirm.CONFIRM_SEEDS)
+    winner = "trial1" if means["trial1"] > means["incumbent"] else "incumbent"
+    assert (document["winner"], document["adopt"]) == (winner, winner == "trial1")
+    # Each candidate trained its own folder with its own values; the trial's lr is the study's.
+    trial_runs = list((runs / "unknown" / "confirm" / "dqn" / "trial1").glob("**/seed201"))
+    assert len(trial_runs) == 1
+    recorded = yaml.safe_load((trial_runs[0] / "config.yaml").read_text())
+    assert recorded["algo"]["lr"] == pytest.approx(study.trials[1].params["algo.lr"])
+    # A second call retrains nothing: the finished seeds are skipped.
+    summary = trial_runs[0] / "summary.json"
+    before = summary.stat().st_mtime_ns
+    assert confirm.main([*argv, "--export", str(export), *SMOKE]) == 0
+    assert summary.stat().st_mtime_ns == before
+    # Adoption writes the winner's values, or nothing when the incumbent won.
+    for forced in ("trial1", "incumbent"):
+        decided = {**document, "winner": forced, "adopt": forced != "incumbent"}
+        written = confirm.adopt_confirmed(decided, tmp_path / forced / "hparams_by_scenario")
+        if forced == "incumbent":
+            assert written is None
+            continue
+        assert "confirmed on fresh seeds" in written.read_text()
+        algo = compose_config(
+            f"hydra.searchpath=[file://{tmp_path / forced}]", "algo=dqn", "env=unknown"
+        ).algo
+        assert algo.lr == pytest.approx(study.trials[1].params["algo.lr"])
