@@ -92,7 +92,7 @@ def confirm(
     if study is None:
         raise SystemExit(f"[confirm] {scenario}/{name}: no study under {out} (run tune first)")
     planned = study.user_attrs.get("trials_planned", 0)
-    done = sum(t.state in tune.DONE_STATES for t in study.trials)
+    done = tune.finished(study)
     if done < planned:
         raise SystemExit(
             f"[confirm] {scenario}/{name}: {done} of {planned} trials finished; "

@@ -76,10 +76,16 @@ def _load(out: Path, name: str) -> optuna.Study | None:
     return optuna.load_study(study_name=name, storage=storage_url(out, name))
 
 
+def finished(study: optuna.Study) -> int:
+    """The study's trials that completed or failed (a RUNNING one left by a dead process
+    is not counted: a resumed study runs another in its place)."""
+    return sum(trial.state in DONE_STATES for trial in study.trials)
+
+
 def finished_trials(out: Path, name: str) -> int:
-    """Trials of the study that completed or failed (0 if there is no study yet)."""
+    """Finished trials of the study under `out` (0 if there is no study yet)."""
     study = _load(out, name)
-    return 0 if study is None else sum(trial.state in DONE_STATES for trial in study.trials)
+    return 0 if study is None else finished(study)
 
 
 def study_space(out: Path, name: str) -> str | None:
@@ -285,8 +291,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     export_dir = args.export / args.scenario
     name = study_name(args.algo, args.overrides)
     if args.snapshot:
-        done = finished_trials(out, name)
-        snapshot(name, args.scenario, out, export_dir)
+        study = snapshot(name, args.scenario, out, export_dir)
+        done = finished(study)
         print(f"[tune] {args.scenario}/{name}: {done} finished trials exported to {export_dir}")
         return 0
     status = run_study(
