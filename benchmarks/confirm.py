@@ -71,16 +71,22 @@ def train_command(algo: str, scenario: str, out_dir: Path, values: dict, overrid
     ]  # fmt: skip
 
 
-def scores(out_dir: Path) -> dict[int, float]:
-    """Each finished confirmation seed's score (SPEC §7's last-5 mean) under `out_dir`."""
+def finished_runs(out_dir: Path) -> dict[int, Path]:
+    """Each finished confirmation seed's run folder under `out_dir`."""
     found = {}
     for seed in CONFIRM_SEEDS:
         runs = [p.parent for p in out_dir.glob(f"**/seed{seed}/summary.json")]
         if len(runs) > 1:
             raise SystemExit(f"[confirm] {out_dir} holds {len(runs)} runs of seed {seed}")
         if runs:
-            found[seed] = RunFolder(runs[0]).score()
+            found[seed] = runs[0]
     return found
+
+
+def recorded_values(run: Path, keys) -> dict:
+    """The `algo.*` values a run recorded for `keys` (the incumbent's, for the verdict)."""
+    algo = yaml.safe_load((run / "config.yaml").read_text())["algo"]
+    return {key: algo[key] for key in sorted(keys) if key in algo}
 
 
 def confirm(
@@ -98,16 +104,21 @@ def confirm(
             f"[confirm] {scenario}/{name}: {done} of {planned} trials finished; "
             "confirm a study once it has all its trials"
         )
-    rows = candidates(study, top)
+    rows, runs_of = candidates(study, top), {}
     for row in rows:
         folder = out / "confirm" / name / row["label"]
         print(f"[confirm] {scenario}/{name}: {row['label']} on seeds {list(CONFIRM_SEEDS)}")
         command = train_command(algo, scenario, folder, row["values"], overrides)
         status = subprocess.run(command, cwd=tune.ROOT, check=False).returncode
-        row["confirm_scores"] = scores(folder)
-        if status != 0 or len(row["confirm_scores"]) != len(CONFIRM_SEEDS):
+        runs = finished_runs(folder)
+        if status != 0 or len(runs) != len(CONFIRM_SEEDS):
             raise SystemExit(f"[confirm] {row['label']}: training exited with status {status}")
+        row["confirm_scores"] = {seed: RunFolder(run).score() for seed, run in runs.items()}
         row["confirm_mean"] = statistics.fmean(row["confirm_scores"].values())
+        runs_of[row["label"]] = runs
+    # The incumbent ran without overrides: the verdict shows what it ran with.
+    searched = set().union(*(row["values"] for row in rows))
+    rows[0]["values"] = recorded_values(runs_of[INCUMBENT][CONFIRM_SEEDS[0]], searched)
     winner = max(rows, key=lambda row: (row["confirm_mean"], row["label"] == INCUMBENT))
     document = {
         "algo": algo, "study": name, "scenario": scenario, "seeds": list(CONFIRM_SEEDS),

@@ -47,6 +47,10 @@ def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_pa
     assert confirm.main([*argv, "--export", str(export), *SMOKE]) == 0
     document = yaml.safe_load((export / "unknown" / "dqn_confirm.yaml").read_text())
     assert [row["label"] for row in document["candidates"]] == ["incumbent", "trial1"]
+    # The incumbent's values are what env=unknown composes (recorded by its run).
+    assert document["candidates"][0]["values"] == {
+        "lr": compose_config("algo=dqn", "env=unknown").algo.lr
+    }
     table = pd.read_csv(export / "unknown" / "dqn_confirm.csv")
     assert sorted(table["seed"].unique()) == list(confirm.CONFIRM_SEEDS)
     assert table.groupby("candidate").size().to_dict() == {"incumbent": 3, "trial1": 3}
