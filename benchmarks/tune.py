@@ -253,15 +253,15 @@ def adopt(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
         )
     path = defaults_dir / f"tuned_{scenario}_{algo}.yaml"
     confirmed = (
-        f", confirmed on fresh seeds at {document['confirm_mean']:.2f} ({algo}_confirm.yaml)"
+        f", confirmed on fresh\n# seeds at {document['confirm_mean']:.2f} ({algo}_confirm.yaml)"
         if "confirm_mean" in document
         else ""
     )
     header = (
         "# @package algo\n"
         f"# {algo}'s defaults on env={scenario} (SPEC §9): trial {document['best_trial']} of\n"
-        f"# results/tuning/{scenario}/{algo}_trials.csv (objective {document['best_value']:.2f}"
-        f"{confirmed}),\n# written by `benchmarks.confirm --adopt`.\n"
+        f"# results/tuning/{scenario}/{algo}_trials.csv (objective {document['best_value']:.2f})"
+        f"{confirmed}; written by `benchmarks.confirm --adopt`.\n"
     )
     defaults_dir.mkdir(parents=True, exist_ok=True)
     atomic_write_text(path, header + yaml.safe_dump(document["values"], sort_keys=True))
