@@ -95,12 +95,15 @@ GRID_SEEDS_noisy   := 0,1,2
 # A grid at other swarm sizes than UAVS (3-5), reported at exactly those.
 GRID_UAVS_large    := 20,10
 # The report names the registry's entries, so variant cells in the same folder (below)
-# stay out of these reports.
+# stay out of these reports; a learner that adopted values of its own on the scenario
+# (conf/hparams_by_scenario/) keeps its cells trained with search's as the
+# `<algo>@hparams=search` row beside it (SEARCH_VALUE_ROWS, benchmarks/rehome.py).
+SEARCH_VALUE_ROWS = $(patsubst tuned_$(1)_%.yaml,%@hparams=search,$(notdir $(wildcard conf/hparams_by_scenario/tuned_$(1)_*.yaml)))
 results-%:
 	@test -n "$(GRID_SEEDS_$*)" || { echo "usage: make results-<search|paper|unknown|large|comms|noisy>"; exit 2; }
 	$(MAKE) reproduce SCENARIOS=$* SEEDS=$(GRID_SEEDS_$*) OUT=results/grids REPORT=results/$* \
 	    $(if $(GRID_UAVS_$*),UAVS=$(GRID_UAVS_$*)) \
-	    REPORT_ARGS='--algos $(shell $(PY) -m algos all)$(if $(GRID_UAVS_$*), --n-uavs $(subst $(comma),$(space),$(GRID_UAVS_$*)))'
+	    REPORT_ARGS='--algos $(shell $(PY) -m algos all) $(call SEARCH_VALUE_ROWS,$*)$(if $(GRID_UAVS_$*), --n-uavs $(subst $(comma),$(space),$(GRID_UAVS_$*)))'
 
 # `search` once more with the paper's Table 1 settings (`hparams=paper`), learners only:
 # each lands in <algo>@hparams=paper/ beside the tuned cell, and the report in
@@ -154,7 +157,8 @@ results-long: $(STAMP)
 	$(LONG_TRAIN) algo=$(LONG_LEARNERS),$(ABLATION_ANCHORS)
 	$(LONG_TRAIN) algo=podqn $(LONG_VARIANT)
 	$(PY) -m benchmarks.report results/grids/long --seeds 0 1 2 --scenarios unknown --n-uavs 4 \
-	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) podqn@$(LONG_VARIANT)
+	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) podqn@$(LONG_VARIANT) \
+	    $(call SEARCH_VALUE_ROWS,unknown)
 
 # A resumable Optuna study of one learner on one scenario (SPEC §7, §9; search by
 # default), then its trials CSV, best values and a copy of the study under
