@@ -22,7 +22,7 @@ space  := $(subst ,, )
 TRIALS ?= 16
 
 .PHONY: install test lint format demo bench-env bench-scale bench-train bench-compile smoke reproduce report tune lock clean benchmarl \
-	results-search-hparams-paper ablate tune-all results-long
+	results-search-hparams-paper ablate tune-all confirm results-long
 
 install: $(STAMP)
 
@@ -171,6 +171,13 @@ tune: $(STAMP)
 	@test -n "$(ALGO)" || { echo "usage: make tune ALGO=<learner> [SCENARIO=search] [TRIALS=16] [JOBS=2] [SPACE=wide] [ARGS=...]"; exit 2; }
 	$(PY) -m benchmarks.tune $(ALGO) --scenario $(or $(SCENARIO),search) --trials $(TRIALS) \
 	    --jobs $(JOBS) $(if $(SPACE),--space $(SPACE)) $(ARGS)
+
+# A finished study's top trials and the incumbent retrained on fresh seeds 200-202
+# (benchmarks/confirm.py); ARGS=--adopt makes the winner the scenario's defaults when a
+# trial beats the incumbent there (`make tune ... ARGS=--adopt` does both steps).
+confirm: $(STAMP)
+	@test -n "$(ALGO)" || { echo "usage: make confirm ALGO=<learner> [SCENARIO=unknown] [ARGS=--adopt]"; exit 2; }
+	$(PY) -m benchmarks.confirm $(ALGO) --scenario $(or $(SCENARIO),unknown) $(ARGS)
 
 tune-all: $(STAMP)
 	$(foreach learner,$(subst $(comma),$(space),$(shell $(PY) -m algos learners)),$(MAKE) tune ALGO=$(learner) STAMP= && ) true
