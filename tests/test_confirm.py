@@ -9,9 +9,10 @@ import pytest
 import yaml
 
 from benchmarks import confirm, tune
-from tests.conftest import compose_config
+from tests.conftest import compose_config, scenario_without_adopted_values
 
 SMOKE = ["budget=smoke", "budget.total_frames=800"]
+SCRATCH = scenario_without_adopted_values()  # adoption goes to a scratch search path
 LR = optuna.distributions.LogUniformDistribution(1e-4, 5e-3)
 
 
@@ -42,16 +43,16 @@ def test_an_unfinished_study_is_not_confirmed(tmp_path):
 @pytest.mark.xdist_group("sweep")
 def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_path):
     runs, export = tmp_path / "runs", tmp_path / "results"
-    study = _study(runs / "unknown", [8.0, 11.0], planned=2)
-    argv = ["dqn", "--scenario", "unknown", "--top", "1", "--out", str(runs)]
+    study = _study(runs / SCRATCH, [8.0, 11.0], planned=2)
+    argv = ["dqn", "--scenario", SCRATCH, "--top", "1", "--out", str(runs)]
     assert confirm.main([*argv, "--export", str(export), *SMOKE]) == 0
-    document = yaml.safe_load((export / "unknown" / "dqn_confirm.yaml").read_text())
+    document = yaml.safe_load((export / SCRATCH / "dqn_confirm.yaml").read_text())
     assert [row["label"] for row in document["candidates"]] == ["incumbent", "trial1"]
-    # The incumbent's values are what env=unknown composes (recorded by its run).
+    # The incumbent's values are what the scenario composes (recorded by its run).
     assert document["candidates"][0]["values"] == {
-        "lr": compose_config("algo=dqn", "env=unknown").algo.lr
+        "lr": compose_config("algo=dqn", f"env={SCRATCH}").algo.lr
     }
-    table = pd.read_csv(export / "unknown" / "dqn_confirm.csv")
+    table = pd.read_csv(export / SCRATCH / "dqn_confirm.csv")
     assert sorted(table["seed"].unique()) == list(confirm.CONFIRM_SEEDS)
     assert table.groupby("candidate").size().to_dict() == {"incumbent": 3, "trial1": 3}
     means = table.groupby("candidate")["score"].mean()
@@ -61,7 +62,7 @@ def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_pa
     winner = "trial1" if means["trial1"] > means["incumbent"] else "incumbent"
     assert (document["winner"], document["adopt"]) == (winner, winner == "trial1")
     # Each candidate trained its own folder with its own values; the trial's lr is the study's.
-    trial_runs = list((runs / "unknown" / "confirm" / "dqn" / "trial1").glob("**/seed201"))
+    trial_runs = list((runs / SCRATCH / "confirm" / "dqn" / "trial1").glob("**/seed201"))
     assert len(trial_runs) == 1
     recorded = yaml.safe_load((trial_runs[0] / "config.yaml").read_text())
     assert recorded["algo"]["lr"] == pytest.approx(study.trials[1].params["algo.lr"])
@@ -77,8 +78,8 @@ def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_pa
         if forced == "incumbent":
             assert written is None
             continue
-        assert "confirmed on fresh seeds" in written.read_text()
+        assert "confirmed on fresh\n# seeds at" in written.read_text()
         algo = compose_config(
-            f"hydra.searchpath=[file://{tmp_path / forced}]", "algo=dqn", "env=unknown"
+            f"hydra.searchpath=[file://{tmp_path / forced}]", "algo=dqn", f"env={SCRATCH}"
         ).algo
         assert algo.lr == pytest.approx(study.trials[1].params["algo.lr"])

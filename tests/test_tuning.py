@@ -9,7 +9,10 @@ import yaml
 
 from algos.registry import ALGORITHMS, LEARNERS
 from benchmarks import tune
-from tests.conftest import compose_config
+from tests.conftest import compose_config, scenario_without_adopted_values
+
+SCRATCH = scenario_without_adopted_values()
+"""Where tests adopt into a scratch search path (no committed defaults file to win)."""
 
 TABLE_1 = {
     "lr": 1e-4,
@@ -83,24 +86,24 @@ def test_every_scenario_defaults_file_comes_from_a_confirmation_its_trial_won():
 
 
 def _scenario_defaults(tmp_path, *overrides):
-    """Compose with a scenario defaults file for dqn on unknown in an extra search path."""
+    """Compose with a scenario defaults file for dqn on SCRATCH in an extra search path."""
     folder = tmp_path / "hparams_by_scenario"
     folder.mkdir(exist_ok=True)
-    (folder / "tuned_unknown_dqn.yaml").write_text(
+    (folder / f"tuned_{SCRATCH}_dqn.yaml").write_text(
         "# @package algo\nlr: 0.0042\nbatch_episodes: 16\n"
     )
     return compose_config(f"hydra.searchpath=[file://{tmp_path}]", "algo=dqn", *overrides).algo
 
 
 def test_the_env_preset_picks_its_scenarios_tuned_values(tmp_path):
-    search_tuned = compose_config("algo=dqn", "env=unknown").algo
-    picked = _scenario_defaults(tmp_path, "env=unknown")
+    search_tuned = compose_config("algo=dqn", f"env={SCRATCH}").algo
+    picked = _scenario_defaults(tmp_path, f"env={SCRATCH}")
     assert (picked.lr, picked.batch_episodes) == (0.0042, 16)
     assert picked.gamma == search_tuned.gamma  # the file's other fields stay search's
     assert _scenario_defaults(tmp_path, "env=search").lr == search_tuned.lr
-    assert _scenario_defaults(tmp_path, "env=unknown", "hparams=search") == search_tuned
-    assert _scenario_defaults(tmp_path, "env=unknown", "hparams=paper").lr == TABLE_1["lr"]
-    assert _scenario_defaults(tmp_path, "env=unknown", "algo.lr=0.001").lr == 0.001
+    assert _scenario_defaults(tmp_path, f"env={SCRATCH}", "hparams=search") == search_tuned
+    assert _scenario_defaults(tmp_path, f"env={SCRATCH}", "hparams=paper").lr == TABLE_1["lr"]
+    assert _scenario_defaults(tmp_path, f"env={SCRATCH}", "algo.lr=0.001").lr == 0.001
 
 
 def test_a_variant_is_a_study_of_its_own():
@@ -137,35 +140,35 @@ def test_tuning_config_composes_for_every_learner():
 def test_a_study_resumes_to_its_trial_count_exports_and_adopts(tmp_path):
     out, export = tmp_path / "tuning", tmp_path / "export"
     arguments = ["dqn", "--jobs", "1", "--out", str(out), "--export", str(export)]
-    arguments += ["--scenario", "unknown", "--space", "narrow"]
+    arguments += ["--scenario", SCRATCH, "--space", "narrow"]
     smoke = ["budget=smoke", "budget.total_frames=800"]
     assert tune.main([*arguments, "--trials", "2", *smoke]) == 0
-    assert tune.finished_trials(out / "unknown", "dqn") == 2
+    assert tune.finished_trials(out / SCRATCH, "dqn") == 2
     assert tune.main([*arguments, "--trials", "2", *smoke]) == 0  # nothing left to run
-    assert tune.finished_trials(out / "unknown", "dqn") == 2
+    assert tune.finished_trials(out / SCRATCH, "dqn") == 2
     assert tune.main([*arguments, "--trials", "3", *smoke]) == 0  # one more
-    trials = pd.read_csv(export / "unknown" / "dqn_trials.csv")
+    trials = pd.read_csv(export / SCRATCH / "dqn_trials.csv")
     assert len(trials) == 3 and set(trials["state"]) == {"COMPLETE"}
     assert trials["value"].between(0, 15).all()
-    best = yaml.safe_load((export / "unknown" / "dqn_best.yaml").read_text())
+    best = yaml.safe_load((export / SCRATCH / "dqn_best.yaml").read_text())
     assert best["best_value"] == pytest.approx(trials["value"].max())
     assert set(best["values"]) >= {"lr", "updates_per_episode", "batch_episodes", "target_update"}
-    assert (best["scenario"], best["space"]) == ("unknown", "narrow")
+    assert (best["scenario"], best["space"]) == (SCRATCH, "narrow")
     assert (best["trials_planned"], best["trials_complete"]) == (3, 3)
-    assert tune.finished_trials(export / "unknown", "dqn") == 3  # the export holds the study
+    assert tune.finished_trials(export / SCRATCH, "dqn") == 3  # the export holds the study
     assert best["distributions"]["updates_per_episode"] == {"choices": [0.5, 1, 2, 4, 8]}
     # Each trial trained both tuning seeds in its own folder, on the scenario asked for.
-    assert len(list(out.glob("unknown/smoke@*/unknown/dqn@*/n3/seed100/summary.json"))) == 3
-    assert len(list(out.glob("unknown/smoke@*/unknown/dqn@*/n3/seed101/summary.json"))) == 3
+    assert len(list(out.glob(f"{SCRATCH}/smoke@*/{SCRATCH}/dqn@*/n3/seed100/summary.json"))) == 3
+    assert len(list(out.glob(f"{SCRATCH}/smoke@*/{SCRATCH}/dqn@*/n3/seed101/summary.json"))) == 3
     # A study keeps its space: continuing it with another is refused before any trial.
     with pytest.raises(SystemExit, match="--space narrow"):
         tune.main([*arguments[:-1], "wide", "--trials", "4", *smoke])
-    assert tune.finished_trials(out / "unknown", "dqn") == 3
-    # Adopted, the best values are what env=unknown composes for dqn.
+    assert tune.finished_trials(out / SCRATCH, "dqn") == 3
+    # Adopted, the best values are what the scenario composes for dqn.
     written = tune.adopt(best, tmp_path / "conf" / "hparams_by_scenario")
-    assert written.name == "tuned_unknown_dqn.yaml"
+    assert written.name == f"tuned_{SCRATCH}_dqn.yaml"
     algo = compose_config(
-        f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "algo=dqn", "env=unknown"
+        f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "algo=dqn", f"env={SCRATCH}"
     ).algo
     assert {key: getattr(algo, key) for key in best["values"]} == best["values"]
 

@@ -27,9 +27,20 @@ env:
   r_move: 1.0
   r_out: 10.0
   r_col: 10.0
+  detect_prob: 1.0
+  detect_falloff: 0.0
+  false_alarm_prob: 0.0
+  comm_range: null
+  comm_delay: 0
+  wind_speed: 0.0
+  wind_direction: null
+  wind_gust: 0.0
+  obstacles_file: ''
+  a_obs: 5.0
+  r_obs: 10.0
 algo:
   name: dqn
-  lr: 0.0029642315716168813
+  lr: 0.0008168600810613839
   gamma: 0.95
   grad_clip: 10.0
   batch_episodes: 8
@@ -37,11 +48,11 @@ algo:
   eps_init: 1.0
   eps_min: 0.05
   target_update: soft
-  tau: 0.009587758360713928
+  tau: 0.005280011399052114
   hard_update_interval: 200
   loss_function: l2
   reward_scale: 0.01
-  updates_per_episode: 8.0
+  updates_per_episode: 16.0
   hidden_sizes:
   - 64
   - 64
@@ -54,6 +65,7 @@ budget:
   eps_anneal_frames: 40000
   learning_starts: 1600
   checkpoint_every: 20000
+  absolute_episodes: 200
 logger:
   name: csv
   project: uav-search-bench
@@ -64,4 +76,7 @@ out_dir: results/grids
 threads: 1
 progress: false
 overwrite: false
+compile_env: false
+compile_update: false
+stack_update: auto
 seeds: []

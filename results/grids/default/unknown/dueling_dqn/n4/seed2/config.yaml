@@ -27,18 +27,29 @@ env:
   r_move: 1.0
   r_out: 10.0
   r_col: 10.0
+  detect_prob: 1.0
+  detect_falloff: 0.0
+  false_alarm_prob: 0.0
+  comm_range: null
+  comm_delay: 0
+  wind_speed: 0.0
+  wind_direction: null
+  wind_gust: 0.0
+  obstacles_file: ''
+  a_obs: 5.0
+  r_obs: 10.0
 algo:
   name: dueling_dqn
-  lr: 0.0006761877507780876
+  lr: 0.0017172960976177206
   gamma: 0.9
   grad_clip: 10.0
-  batch_episodes: 8
+  batch_episodes: 16
   buffer_episodes: 3000
   eps_init: 1.0
   eps_min: 0.05
   target_update: hard
   tau: 0.05
-  hard_update_interval: 50
+  hard_update_interval: 100
   loss_function: l2
   reward_scale: 0.1
   updates_per_episode: 8.0
@@ -54,6 +65,7 @@ budget:
   eps_anneal_frames: 40000
   learning_starts: 1600
   checkpoint_every: 20000
+  absolute_episodes: 200
 logger:
   name: csv
   project: uav-search-bench
@@ -64,4 +76,7 @@ out_dir: results/grids
 threads: 1
 progress: false
 overwrite: false
+compile_env: false
+compile_update: false
+stack_update: auto
 seeds: []
