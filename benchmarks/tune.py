@@ -304,11 +304,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return status
     document = export(name, args.scenario, out, export_dir)
     print(yaml.safe_dump(document, sort_keys=False), end="")
-    if args.adopt:
-        from benchmarks import confirm  # it builds on this module
-
-        argv = [args.algo, "--scenario", args.scenario, "--out", str(args.out)]
-        return confirm.main([*argv, "--export", str(args.export), "--adopt", *args.overrides])
+    if args.adopt:  # a process of its own: benchmarks.confirm builds on this module
+        command = [
+            sys.executable, "-m", "benchmarks.confirm", args.algo, "--scenario", args.scenario,
+            "--out", str(args.out.resolve()), "--export", str(args.export.resolve()), "--adopt",
+            *args.overrides,
+        ]  # fmt: skip
+        return subprocess.run(command, cwd=ROOT, check=False).returncode
     return 0
 
 
