@@ -278,7 +278,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--jobs", type=int, default=2, help="trials run in parallel")
     parser.add_argument("--out", type=Path, default=Path("runs/tuning"))
     parser.add_argument("--export", type=Path, default=Path("results/tuning"))
-    parser.add_argument("--adopt", action="store_true", help="write the scenario's defaults")
+    parser.add_argument(
+        "--adopt", action="store_true",
+        help="confirm on fresh seeds (benchmarks.confirm), then adopt a trial that wins",
+    )  # fmt: skip
     parser.add_argument(
         "--snapshot", action="store_true",
         help="export the study's file and trials CSV as they are now; run no trial",
