@@ -85,7 +85,7 @@ def finished_runs(out_dir: Path) -> dict[int, Path]:
 
 def recorded_values(run: Path, keys) -> dict:
     """The `algo.*` values a run recorded for `keys` (the incumbent's, for the verdict)."""
-    algo = yaml.safe_load((run / "config.yaml").read_text())["algo"]
+    algo = RunFolder(run).recorded_config("Delete the folder to retrain it.")["algo"]
     return {key: algo[key] for key in sorted(keys) if key in algo}
 
 
@@ -94,7 +94,7 @@ def confirm(
 ) -> dict:
     """Train every candidate on the confirmation seeds; write and return the decision."""
     name = tune.study_name(algo, overrides)
-    study = tune._load(out, name)
+    study = tune.load_study(out, name)
     if study is None:
         raise SystemExit(f"[confirm] {scenario}/{name}: no study under {out} (run tune first)")
     planned = study.user_attrs.get("trials_planned", 0)

@@ -70,7 +70,8 @@ def storage_url(out: Path, name: str) -> str:
     return f"sqlite:///{out / f'{name}.db'}"
 
 
-def _load(out: Path, name: str) -> optuna.Study | None:
+def load_study(out: Path, name: str) -> optuna.Study | None:
+    """The study `name` under `out` (None if there is none yet)."""
     if not (out / f"{name}.db").is_file():
         return None
     return optuna.load_study(study_name=name, storage=storage_url(out, name))
@@ -84,13 +85,13 @@ def finished(study: optuna.Study) -> int:
 
 def finished_trials(out: Path, name: str) -> int:
     """Finished trials of the study under `out` (0 if there is no study yet)."""
-    study = _load(out, name)
+    study = load_study(out, name)
     return 0 if study is None else finished(study)
 
 
 def study_space(out: Path, name: str) -> str | None:
     """The search space a study was run with (None if there is no study yet)."""
-    study = _load(out, name)
+    study = load_study(out, name)
     return None if study is None else study.user_attrs.get("space", LEGACY_SPACE)
 
 
@@ -198,7 +199,7 @@ def _space_of(study: optuna.Study) -> dict:
 
 def snapshot(name: str, scenario: str, out: Path, export_dir: Path) -> optuna.Study:
     """Export the study's sqlite file and its trials CSV (every trial so far)."""
-    study = _load(out, name)
+    study = load_study(out, name)
     if study is None:
         raise SystemExit(f"[tune] {scenario}/{name}: no study under {out}")
     copy_study(out / f"{name}.db", export_dir / f"{name}.db")
@@ -238,6 +239,19 @@ def export(name: str, scenario: str, out: Path, export_dir: Path) -> dict:
     return document
 
 
+def defaults_file(scenario: str, algo: str, defaults_dir: Path = DEFAULTS_DIR) -> Path:
+    """Where a scenario's adopted defaults for a learner live (the env preset reads it)."""
+    return defaults_dir / f"tuned_{scenario}_{algo}.yaml"
+
+
+def adopted_defaults(defaults_dir: Path = DEFAULTS_DIR) -> list[tuple[str, str]]:
+    """(scenario, learner) of every adopted defaults file, read back from its name."""
+    return sorted(
+        tuple(path.stem.removeprefix("tuned_").split("_", 1))  # learners' names hold "_"
+        for path in defaults_dir.glob("tuned_*.yaml")
+    )
+
+
 def adopt(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
     """Make a study's best values its scenario's defaults for its learner."""
     algo, scenario = document["algo"], document["scenario"]
@@ -251,7 +265,7 @@ def adopt(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
             "[tune] search's values are conf/algo/<algo>.yaml, every scenario's fallback: "
             "edit that file (a test checks it against results/tuning/search/)"
         )
-    path = defaults_dir / f"tuned_{scenario}_{algo}.yaml"
+    path = defaults_file(scenario, algo, defaults_dir)
     confirmed = (
         f", confirmed on fresh\n# seeds at {document['confirm_mean']:.2f} ({algo}_confirm.yaml)"
         if "confirm_mean" in document

@@ -27,10 +27,9 @@ def compose_config(*overrides: str, typed: bool = True):
 def scenario_without_adopted_values() -> str:
     """A scenario with no adopted defaults of its own (conf/hparams_by_scenario/), for the
     tests that adopt into a scratch search path: a committed file would win over theirs."""
-    adopted = {
-        path.stem.removeprefix("tuned_").split("_", 1)[0]
-        for path in (CONF_DIR / "hparams_by_scenario").glob("tuned_*.yaml")
-    }
+    from benchmarks.tune import adopted_defaults
+
+    adopted = {scenario for scenario, _ in adopted_defaults()}
     return next(name for name in ("unknown", "dynamic", "comms", "noisy") if name not in adopted)
 
 

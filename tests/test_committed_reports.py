@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 
 from algos.registry import ALGORITHMS
+from benchmarks.tune import adopted_defaults
 
 ROOT = Path(__file__).resolve().parents[1]
 GRIDS = ROOT / "results" / "grids"
@@ -72,14 +73,13 @@ def test_every_report_has_random_the_references_and_the_oracle(report: Path):
     assert set(NON_LEARNERS) <= set(rows["algo"]), sorted(set(NON_LEARNERS) - set(rows["algo"]))
 
 
-ADOPTED = sorted((ROOT / "conf" / "hparams_by_scenario").glob("tuned_*.yaml"))
+ADOPTED = adopted_defaults()
 
 
-@pytest.mark.parametrize("adopted", ADOPTED, ids=[path.stem for path in ADOPTED])
-def test_an_adopting_learners_search_valued_cells_stay_in_its_scenarios_report(adopted):
+@pytest.mark.parametrize(("scenario", "algo"), ADOPTED, ids=[f"{s}/{a}" for s, a in ADOPTED])
+def test_an_adopting_learners_search_valued_cells_stay_in_its_scenarios_report(scenario, algo):
     """After `--adopt` the learner's committed cells on the scenario are the
     `<algo>@hparams=search` row (benchmarks/rehome.py): the scenario's report shows it
     beside the retrained learner, as `make results-<scenario>` writes it."""
-    scenario, algo = adopted.stem.removeprefix("tuned_").split("_", 1)  # algos hold "_"
     rows = pd.read_csv(ROOT / "results" / scenario / "results.csv")
     assert {algo, f"{algo}@hparams=search"} <= set(rows["algo"])

@@ -78,8 +78,8 @@ def test_a_learners_defaults_on_a_scenario_are_its_committed_studys_values(path)
 
 
 def test_every_scenario_defaults_file_comes_from_a_confirmation_its_trial_won():
-    for path in tune.DEFAULTS_DIR.glob("tuned_*.yaml"):
-        scenario, algo = path.stem.removeprefix("tuned_").split("_", 1)  # algos hold "_"
+    for scenario, algo in tune.adopted_defaults():
+        path = tune.defaults_file(scenario, algo)
         verdict = tune.ROOT / "results" / "tuning" / scenario / f"{algo}_confirm.yaml"
         assert verdict.is_file(), f"{path.name} has no confirmation {verdict}"
         assert yaml.safe_load(verdict.read_text())["adopt"], f"{verdict} kept the incumbent"

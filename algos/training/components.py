@@ -172,9 +172,13 @@ def sample_tensors(algo: Algorithm, buffer, cfg) -> Batch:
     return batch_tensors(sample_batch(algo, buffer, cfg), algo)
 
 
+def one_seed(batch: Batch) -> Batch:
+    """A batch as a stacked update of S = 1 seed reads it: a leading seed axis of 1."""
+    return {key: value.unsqueeze(0) for key, value in batch.items()}
+
+
 def update(algo: Algorithm, buffer, stack: StackedUpdate, cfg) -> float:
     """One seed's gradient step (`stack` over S = 1 seed: loss, backward, clip, Adam,
     target rule) on a batch of 32 episodes' worth of data from `buffer`; its loss. The
     training loop does the same per update, with each seed's batch."""
-    batch = sample_tensors(algo, buffer, cfg)
-    return stack.step({key: value.unsqueeze(0) for key, value in batch.items()})[0]
+    return stack.step(one_seed(sample_tensors(algo, buffer, cfg)))[0]

@@ -172,7 +172,7 @@ def measure_updates(
     # The compute share is timed on its own (one fixed batch, no sampling) rather than as
     # update minus sampling: two independent medians subtracted went negative on a loaded
     # CI machine.
-    fixed = {k: v.unsqueeze(0) for k, v in components.sample_tensors(algo, buffer, cfg).items()}
+    fixed = components.one_seed(components.sample_tensors(algo, buffer, cfg))
     fixed_ref = replay.sample()
 
     def stacked() -> None:
