@@ -1,8 +1,9 @@
 """`UAVSearchEnv`: the natively batched TorchRL environment (SPEC §2).
 
 One TensorDict of batch size `[num_envs]` steps that many independent episodes at once,
-on any device. The rules live in `envs.dynamics`; this class owns the world state,
-the specs, seeding and partial resets.
+on any device. The rules live in `envs.dynamics` (the SPEC §8 axes in `envs.realism`,
+called through `envs.realism_hooks`); this class owns the world state, the specs,
+seeding and partial resets.
 
 Keys (B = num_envs, n = n_uavs, m = targets):
 - ("agents", "observation") [B, n, obs_dim], ("agents", "action") [B, n] in {0, 1, 2}
@@ -25,6 +26,7 @@ from torchrl.envs import EnvBase
 
 from envs import dynamics, realism
 from envs.config import ConfigError, EnvConfig
+from envs.realism_hooks import RealismHooks
 
 REWARD_MODES = ("both", "agents", "team")
 EPISODE_METRICS = (
@@ -57,7 +59,7 @@ every later vectorised compile in the process without its headers. Triton (GPU) 
 ignore it."""
 
 
-class UAVSearchEnv(EnvBase):
+class UAVSearchEnv(RealismHooks, EnvBase):
     """Cooperative multi-UAV target search, `num_envs` episodes stepped as one batch.
 
     Args:
@@ -384,64 +386,6 @@ class UAVSearchEnv(EnvBase):
             batch_size=(B,),
             device=self.device,
         )
-
-    # -- SPEC §8 hooks (the mechanics live in envs.realism; each is a no-op when off) ----
-    def _init_realism(self) -> None:
-        cfg = self.config
-        self.discs = realism.load_obstacles(cfg)
-        if self.discs is not None:
-            self.discs = self.discs.to(self.device)
-            if cfg.spawn != "random":
-                fixed, _ = dynamics.spawn(cfg, 1, None, self.device)
-                realism.check_spawn_clear(fixed, self.discs, cfg)
-        if realism.teammate_blocks(cfg):
-            self.obs_dim = realism.observation_dim(cfg)
-
-    def _fresh_realism(self, positions, targets, generator) -> dict[str, torch.Tensor]:
-        """The realism world keys of fresh episodes, drawn after spawn and targets."""
-        cfg, batch = self.config, positions.shape[0]
-        world = {"obstacle_steps": torch.zeros(batch, dtype=torch.int64, device=self.device)}
-        if realism.windy(cfg):
-            world["wind"] = realism.episode_wind(cfg, batch, generator, self.device)
-        if realism.sensor_counts(cfg):
-            world["count"] = realism.first_count(positions, targets, cfg, generator)
-        if realism.teammate_blocks(cfg):
-            world.update(realism.empty_mailbox(cfg, batch, self.device))
-        return world
-
-    def _realism_move(self, positions: torch.Tensor) -> torch.Tensor:
-        """Wind drift and the discs' repulsion (from the positions at step start)."""
-        cfg, world = self.config, self.world
-        if realism.windy(cfg):
-            positions = positions + realism.wind_displacement(
-                world["wind"], self.n_uavs, cfg, self._generator
-            )
-        if self.discs is not None and cfg.apf:
-            positions = positions + realism.disc_repulsion(world["positions"], self.discs, cfg)
-        return positions
-
-    def _detect(self, distances: torch.Tensor, in_range: torch.Tensor) -> torch.Tensor:
-        return realism.detect(distances, in_range, self.config, self._generator)
-
-    def _realism_score(self, positions, outcome: dynamics.StepOutcome) -> torch.Tensor:
-        """The agent reward with the obstacle penalty; updates count and obstacle_steps."""
-        cfg, world = self.config, self.world
-        if realism.sensor_counts(cfg):
-            world["count"] = realism.count_with_phantoms(outcome.in_range, cfg, self._generator)
-        if self.discs is None:
-            return outcome.agent_reward
-        inside = realism.inside_discs(positions, self.discs)
-        world["obstacle_steps"] = world["obstacle_steps"] + inside.sum(-1)
-        return outcome.agent_reward - realism.obstacle_penalty(inside, cfg)
-
-    def _communicated(self, obs: torch.Tensor) -> torch.Tensor:
-        """Posts this step's readings in the ring buffer and builds the delivered blocks."""
-        cfg, world = self.config, self.world
-        own = dynamics.readings(
-            world["positions"], world["yaw"], world["targets"], cfg, count=world.get("count")
-        )
-        world.update(realism.post_readings(world, own, cfg))
-        return realism.communicated_observation(own, world, cfg, self._order)
 
 
 def _generator_on(device: torch.device) -> torch.Generator:
