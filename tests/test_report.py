@@ -659,3 +659,22 @@ def test_a_learner_or_its_variant_is_marked_against_random(algo, low, high, mark
 
     assert versus_random(algo, cell(3), random_mean=8.0) == mark
     assert versus_random(algo, cell(1), random_mean=8.0) == ""  # one seed: no CI
+
+
+def test_algos_labels_keep_a_variants_comma_joined_overrides() -> None:
+    # A variant's folder joins its overrides with commas; the list's own commas split labels.
+    tokens = ["dqn,podqn@algo.front_end=linear,algo.recurrent=false", "random", "vdn,qmix"]
+    assert report._split_labels(tokens) == [
+        "dqn",
+        "podqn@algo.front_end=linear,algo.recurrent=false",
+        "random",
+        "vdn",
+        "qmix",
+    ]
+    assert report._split_labels(None) is None
+
+
+def test_a_variant_label_without_runs_is_refused_by_name(tmp_path: Path) -> None:
+    make_run(tmp_path, "dqn", 3, 0, final_targets=12.0)
+    with pytest.raises(report.ReportError, match=r"no finished run of \['dqn@algo.lr=0.5'\]"):
+        build_report(tmp_path, algos=["dqn", "dqn@algo.lr=0.5"], n_uavs=[3], reps=REPS)

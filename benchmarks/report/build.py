@@ -243,6 +243,15 @@ def _select(
         print(f"{len(not_finished)} of {len(grid)} expected runs not finished", file=sys.stderr)
     if not finished:
         raise ReportError(f"no finished runs under {sweep_dir} for the requested grid")
+    # A registry entry without runs is a row of missing cells; a variant label without
+    # any is most likely a typo, and its table column would not exist.
+    unrun = [a for a in algos if "@" in a and not any(r.key.algo == a for r in finished)]
+    if unrun:
+        found = sorted({r.key.algo for r in discover_runs(sweep_dir)} - set(ALGOS))
+        raise ReportError(
+            f"--algos: no finished run of {unrun} under {sweep_dir} for the requested grid; "
+            f"variant labels with runs there: {found}"
+        )
     return finished, not_finished, scenarios, n_uavs, algos
 
 
@@ -337,6 +346,22 @@ def _split(tokens: Sequence[str] | None, cast: type) -> list[Any] | None:
     return [cast(v) for token in tokens for v in token.split(",") if v] if tokens else None
 
 
+def _split_labels(tokens: Sequence[str] | None) -> list[str] | None:
+    """Row labels from '--algos dqn,podqn@algo.front_end=linear,algo.recurrent=false': a
+    comma also joins one label's overrides (its folder name), so a piece with `=` and no
+    `@` continues the label before it instead of starting one."""
+    if not tokens:
+        return None
+    labels: list[str] = []
+    for token in tokens:
+        for piece in filter(None, token.split(",")):
+            if labels and "=" in piece and "@" not in piece and "@" in labels[-1]:
+                labels[-1] += f",{piece}"
+            else:
+                labels.append(piece)
+    return labels
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -395,7 +420,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         report = build_report(
             args.sweep_dir,
             args.out,
-            _split(args.algos, str),
+            _split_labels(args.algos),
             n_uavs,
             seeds,
             _split(args.scenarios, str),
