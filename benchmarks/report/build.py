@@ -211,6 +211,7 @@ def _select(
     # The default algorithms and UAV counts come from the requested scenarios' runs only:
     # `large`'s 10- and 20-UAV cells in the same folder are not missing from `unknown`.
     runs = [r for r in runs if r.key.scenario in scenarios]
+    labels_with_runs = {r.key.algo for r in runs if isinstance(r, FinishedRun)}
     algos = (
         [canonical_label(a) for a in algos]
         if algos
@@ -245,9 +246,10 @@ def _select(
         raise ReportError(f"no finished runs under {sweep_dir} for the requested grid")
     # A registry entry without runs is a row of missing cells; a variant label without
     # any is most likely a typo, and its table column would not exist.
-    unrun = [a for a in algos if "@" in a and not any(r.key.algo == a for r in finished)]
+    reported = {r.key.algo for r in finished}
+    unrun = [a for a in algos if "@" in a and a not in reported]
     if unrun:
-        found = sorted({r.key.algo for r in discover_runs(sweep_dir)} - set(ALGOS))
+        found = sorted(label for label in labels_with_runs if "@" in label)
         raise ReportError(
             f"--algos: no finished run of {unrun} under {sweep_dir} for the requested grid; "
             f"variant labels with runs there: {found}"
