@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import json
 import struct
+import subprocess
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -22,6 +24,7 @@ from benchmarks.report.build import build_report, main
 from benchmarks.report.paper_numbers import ALGOS, N_UAVS, TABLE4
 from benchmarks.report.sweep_runs import CorruptRunError
 
+ROOT = Path(__file__).resolve().parents[1]
 EVAL_FRAMES = tuple(range(0, 10_001, 1_000))
 REPS = 200  # bootstrap resamples: enough to test the plumbing, fast on two cores
 PAPER_SEVEN = ("random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn")
@@ -380,6 +383,15 @@ def test_cli_exits_2_on_a_corrupt_folder(
     (run_dir / "summary.json").write_text("[]")
     assert main([str(tmp_path)]) == 2
     assert f"error: corrupt run folder {run_dir}" in capsys.readouterr().err
+
+
+def test_module_entry_point_exits_2_on_an_empty_sweep(tmp_path: Path) -> None:
+    """`python -m benchmarks.report` carries main()'s status to the shell: it once
+    printed the error and exited 0, so a CI step never saw the report fail."""
+    command = [sys.executable, "-m", "benchmarks.report", str(tmp_path)]
+    finished = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert finished.returncode == 2, finished.stderr
+    assert f"error: no finished runs under {tmp_path}" in finished.stderr
 
 
 def test_cli_prints_the_markdown_table(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

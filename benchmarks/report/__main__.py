@@ -1,6 +1,10 @@
 """`python -m benchmarks.report`: the report of a sweep folder (benchmarks.report.build)."""
 
+import sys
+
 from benchmarks.report.build import main
 
 if __name__ == "__main__":
-    main()
+    # main() returns the exit status (2 on a corrupt or empty sweep): a CI step that runs
+    # the report must fail when the report does.
+    sys.exit(main())
