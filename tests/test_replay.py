@@ -215,7 +215,7 @@ def test_csv_and_tensorboard_loggers_take_no_video(tmp_path):
 
 
 def test_report_animates_the_first_seed_of_each_algorithm(tmp_path, dqn_run, capsys):
-    from benchmarks.report import build as report
+    from benchmarks.report import cli as report
 
     sweep = tmp_path / "sweep"
     for seed in (1, 0):

@@ -19,8 +19,9 @@ from omegaconf import OmegaConf
 
 from algos.registry import ALGORITHMS
 from benchmarks.report import build as report
-from benchmarks.report import plots, statistics, table4
-from benchmarks.report.build import build_report, main
+from benchmarks.report import cli, plots, statistics, table4
+from benchmarks.report.build import build_report
+from benchmarks.report.cli import main
 from benchmarks.report.paper_numbers import ALGOS, N_UAVS, TABLE4
 from benchmarks.report.sweep_runs import CorruptRunError
 
@@ -676,14 +677,14 @@ def test_a_learner_or_its_variant_is_marked_against_random(algo, low, high, mark
 def test_algos_labels_keep_a_variants_comma_joined_overrides() -> None:
     # A variant's folder joins its overrides with commas; the list's own commas split labels.
     tokens = ["dqn,podqn@algo.front_end=linear,algo.recurrent=false", "random", "vdn,qmix"]
-    assert report._split_labels(tokens) == [
+    assert cli._split_labels(tokens) == [
         "dqn",
         "podqn@algo.front_end=linear,algo.recurrent=false",
         "random",
         "vdn",
         "qmix",
     ]
-    assert report._split_labels(None) is None
+    assert cli._split_labels(None) is None
 
 
 def test_a_variant_label_without_runs_is_refused_by_name(tmp_path: Path) -> None:
