@@ -50,11 +50,8 @@ The default `--threads 1` is the setting of each job in a 2-job sweep (`make rep
 from __future__ import annotations
 
 import argparse
-import cProfile
-import io
 import logging
 import math
-import pstats
 import statistics
 import time
 import warnings
@@ -65,12 +62,12 @@ from typing import Any
 import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
-from torch.utils.flop_counter import FlopCounterMode
 
 from algos.registry import ALGORITHMS, get_algorithm
 from algos.training import components
 from algos.training.run_folder import write_csv
 from algos.training.stacked import StackedUpdate, stack_batches
+from benchmarks.perf.compute_rates import GEMM_SIZE, gemm_gflops, print_profile, update_flops
 from benchmarks.perf.update_reference import ReferenceUpdate, TensorReplay
 from benchmarks.report import text_table
 from conf.schema import register_configs
@@ -81,7 +78,6 @@ WARMUP_BATCHES = 1
 FULL = {"algos": tuple(ALGORITHMS), "n_uavs": (3, 5), "updates": 20, "batches": 3, "seeds": 5}
 QUICK = {"algos": ("dqn", "podqn"), "n_uavs": (3,), "updates": 2, "batches": 1, "seeds": 2}
 PROFILE_ABOVE = 1.3  # real/ref above which --profile prints where the real update's time goes
-PROFILE_TOP = 15
 EPISODES = 1_000  # the horizon of s_per_1k_episodes
 CSV_COLUMNS = (
     "algo",
@@ -122,28 +118,6 @@ def compose_config(*overrides: str):
 
 
 UPDATE_COLUMNS = CSV_COLUMNS[CSV_COLUMNS.index("updates_per_s") : CSV_COLUMNS.index("gemm_gflops")]
-GEMM_SIZE = 1024  # the square float32 matmul whose rate stands for the hardware's peak
-GEMM_REPEATS = 7
-
-
-def gemm_gflops(repeats: int = GEMM_REPEATS) -> float:
-    """Median GFLOP/s of a GEMM_SIZE^3 float32 matmul at the current torch thread count."""
-    a, b = torch.randn(GEMM_SIZE, GEMM_SIZE), torch.randn(GEMM_SIZE, GEMM_SIZE)
-    torch.mm(a, b)  # warm-up
-    times = []
-    for _ in range(repeats):
-        start = time.perf_counter()
-        torch.mm(a, b)
-        times.append(time.perf_counter() - start)
-    return 2 * GEMM_SIZE**3 / statistics.median(times) / 1e9
-
-
-def update_flops(reference: ReferenceUpdate, replay: TensorReplay) -> float:
-    """Floating-point operations of one reference update (forward, backward, Adam)."""
-    batch = replay.sample()
-    with FlopCounterMode(display=False) as counter:
-        reference.step(batch)
-    return float(counter.get_total_flops())
 
 
 def measure_updates(
@@ -215,21 +189,6 @@ def measure_updates(
         "gflop_per_update": round(gflop, 4),
         "achieved_gflops": round(gflop / t["real"], 2),
     }
-
-
-def print_profile(call, repeats: int, title: str) -> None:
-    """cProfile's top functions by own time over `repeats` calls (C ops show as built-ins)."""
-    profiler = cProfile.Profile()
-    profiler.enable()
-    for _ in range(repeats):
-        call()
-    profiler.disable()
-    text = io.StringIO()
-    pstats.Stats(profiler, stream=text).sort_stats("tottime").print_stats(PROFILE_TOP)
-    lines = text.getvalue().splitlines()
-    start = next(i for i, line in enumerate(lines) if "ncalls" in line)
-    print(f"-- profile of the real update, {title}, {repeats} calls --")
-    print("\n".join(line for line in lines[start - 2 :] if line.strip()), flush=True)
 
 
 def measure_cell(
