@@ -22,7 +22,7 @@ space  := $(subst ,, )
 TRIALS ?= 16
 
 .PHONY: install test lint format demo bench-env bench-scale bench-train bench-compile smoke reproduce report tune lock clean benchmarl \
-	results-search-hparams-paper ablate tune-all confirm results-long
+	results-search-hparams-paper ablate tune-all confirm results-long results-apf
 
 install: $(STAMP)
 
@@ -159,6 +159,21 @@ results-long: $(STAMP)
 	$(PY) -m benchmarks.report results/grids/long --seeds 0 1 2 --scenarios unknown --n-uavs 4 \
 	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) podqn@$(LONG_VARIANT) \
 	    $(call SEARCH_VALUE_ROWS,unknown)
+
+# The paper's potential-field claim (§4.6, Eq. 23: the field keeps UAVs apart): PODQN,
+# random and the references on `search` with the field off (`env.apf=false`, which lands
+# in the scenario folder `search@env.apf=false`), seeds 0-4 as in the committed `search`
+# grid, whose cells (field on) are the other half; one report of both scenarios in
+# results/apf/ (collisions per episode and targets found side by side).
+APF_SEEDS := 0,1,2,3,4
+APF_SCENARIO := search@env.apf=false
+results-apf: $(STAMP)
+	$(PY) -m benchmarks.train -m env=search env.apf=false env.n_uavs=$(UAVS) \
+	    seed=$(firstword $(subst $(comma),$(space),$(APF_SEEDS))) 'seeds=[$(APF_SEEDS)]' \
+	    algo=$(ABLATION_ANCHORS),podqn budget=$(BUDGET) out_dir=results/grids threads=1 progress=false $(LAUNCH)
+	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios search $(APF_SCENARIO) \
+	    --seeds $(subst $(comma),$(space),$(APF_SEEDS)) --out results/apf \
+	    --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS)) podqn
 
 # A resumable Optuna study of one learner on one scenario (SPEC §7, §9; search by
 # default), then its trials CSV, best values and a copy of the study under

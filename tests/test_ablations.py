@@ -21,6 +21,7 @@ from torchrl.modules import set_recurrent_mode
 from algos.losses import TDParams, batch_tensors
 from algos.networks import Conv1dFeatures, DuelingHead, recurrent_qnet
 from algos.podqn import ABLATIONS, PODQN, PODQNConfig, ablation_labels, ablation_overrides
+from algos.registry import NON_LEARNERS
 from algos.training import components
 from algos.training.stacked import StackedUpdate
 from benchmarks.report.paper_numbers import display_name
@@ -212,9 +213,9 @@ def test_the_ablations_of_one_entry_are_drawn_apart():
     assert len({str(style.dashes) for style in styles}) == len(labels)
 
 
-def make_dry_run(*arguments: str) -> subprocess.CompletedProcess:
+def make_dry_run(*arguments: str, target: str = "ablate") -> subprocess.CompletedProcess:
     # STAMP= : never bootstrap the (shared) virtualenv from a test
-    command = ["make", "--no-print-directory", "-n", "ablate", "STAMP=", *arguments]
+    command = ["make", "--no-print-directory", "-n", target, "STAMP=", *arguments]
     return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
 
 
@@ -243,3 +244,20 @@ def test_make_ablate_without_a_known_scenario_stops_with_usage(arguments):
     run = make_dry_run(*arguments)
     assert run.returncode == 2 and "usage: make ablate SCENARIO=" in run.stderr
     assert "benchmarks.train" not in run.stdout
+
+
+def test_make_results_apf_trains_without_the_field_and_reports_both_scenarios():
+    """The potential-field comparison: the same entries with `env.apf=false`, whose runs
+    land in the scenario folder the report is then pointed at beside `search`."""
+    run = make_dry_run(target="results-apf")
+    assert run.returncode == 0, run.stderr
+    commands = [" ".join(line.split()) for line in run.stdout.replace("\\\n", " ").splitlines()]
+    (train,) = [c for c in commands if "benchmarks.train" in c]
+    for part in ("env=search", "env.apf=false", "'seeds=[0,1,2,3,4]'", "out_dir=results/grids"):
+        assert part in train, (part, train)
+    trained = train.split(" algo=", 1)[1].split()[0].split(",")
+    assert sorted(trained) == sorted([*NON_LEARNERS, "podqn"])
+    (report,) = [c for c in commands if "benchmarks.report" in c]
+    folder = "search" + folder_variant(["env.apf=false"], "env")
+    assert f"--scenarios search {folder} " in report and "--out results/apf" in report
+    assert sorted(report.split("--algos", 1)[1].split()) == sorted([*NON_LEARNERS, "podqn"])
