@@ -22,7 +22,7 @@ space  := $(subst ,, )
 TRIALS ?= 16
 
 .PHONY: install test lint format demo bench-env bench-scale bench-train bench-compile smoke reproduce report tune lock clean benchmarl \
-	results-search-hparams-paper ablate tune-all confirm results-long results-apf
+	results-search-hparams-paper ablate tune-all confirm results-long results-apf ablate-memory
 
 install: $(STAMP)
 
@@ -142,6 +142,21 @@ ablate: $(STAMP)
 	$(foreach override,$(ABLATION_OVERRIDES),$(ABLATION_TRAIN) algo=podqn $(override) && ) true
 	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
 	    --out results/ablations/$(SCENARIO) --algos $(ABLATION_ROWS)
+
+# Does memory pay once the conv front end is gone? The ablations above drop the GRU from
+# Table 1's network, where it may only make up for the conv front end; this drops it from
+# the linear-front-end variant (MEMORY_BASE) too, same seeds and budget, and reports the
+# two side by side (P(with GRU > without) in aggregate.md) in
+# results/ablations/<scenario>-memory/. Finished cells are skipped.
+MEMORY_BASE := algo.front_end=linear
+MEMORY_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) podqn@$(MEMORY_BASE) podqn@$(MEMORY_BASE),algo.recurrent=false
+ablate-memory: $(STAMP)
+	$(if $(and $(SCENARIO),$(wildcard conf/env/$(SCENARIO).yaml)),,$(error usage: make ablate-memory SCENARIO=<$(subst $(space),|,$(ENV_PRESETS))>))
+	$(ABLATION_TRAIN) algo=$(ABLATION_ANCHORS)
+	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE)
+	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE) algo.recurrent=false
+	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
+	    --out results/ablations/$(SCENARIO)-memory --algos $(MEMORY_ROWS) --focus podqn@$(MEMORY_BASE)
 
 # SPEC §9's longer budget (issue 23): is a learner still improving at the default's end,
 # and does 4x the frames (`budget=long`) change the ranking? PODQN, its best ablation

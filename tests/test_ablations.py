@@ -261,3 +261,27 @@ def test_make_results_apf_trains_without_the_field_and_reports_both_scenarios():
     folder = "search" + folder_variant(["env.apf=false"], "env")
     assert f"--scenarios search {folder} " in report and "--out results/apf" in report
     assert sorted(report.split("--algos", 1)[1].split()) == sorted([*NON_LEARNERS, "podqn"])
+
+
+def test_make_ablate_memory_drops_the_gru_from_the_linear_variant_and_reports_the_pair():
+    run = make_dry_run("SCENARIO=unknown", target="ablate-memory")
+    assert run.returncode == 0, run.stderr
+    commands = [" ".join(line.split()) for line in run.stdout.replace("\\\n", " ").splitlines()]
+    train = [c for c in commands if "benchmarks.train" in c]
+    assert all("env=unknown" in c and "'seeds=[0,1,2,3,4]'" in c for c in train), train
+    variants = [c.split("algo=podqn", 1)[1].strip() for c in train if "algo=podqn " in c]
+    assert variants == ["algo.front_end=linear", "algo.front_end=linear algo.recurrent=false"]
+    (report,) = [c for c in commands if "benchmarks.report" in c]
+    assert "--out results/ablations/unknown-memory" in report
+    assert report.endswith("--focus podqn@algo.front_end=linear")
+    rows = report.split("--algos", 1)[1].split("--focus", 1)[0].split()
+    pair = ["podqn@algo.front_end=linear", "podqn@algo.front_end=linear,algo.recurrent=false"]
+    assert rows == [*NON_LEARNERS, *pair]
+    # The label the report asks for is the folder the training writes.
+    overrides = ["algo.front_end=linear", "algo.recurrent=False"]  # as the sweeper renders it
+    assert f"podqn{folder_variant(overrides, 'algo')}" == pair[1]
+
+
+def test_make_ablate_memory_without_a_known_scenario_stops_with_usage():
+    run = make_dry_run("SCENARIO=nowhere", target="ablate-memory")
+    assert run.returncode == 2 and "usage: make ablate-memory SCENARIO=" in run.stderr
