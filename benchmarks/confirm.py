@@ -61,11 +61,13 @@ def candidates(study: optuna.Study, top: int) -> list[dict]:
 
 
 def train_command(algo: str, scenario: str, out_dir: Path, values: dict, overrides) -> list:
-    """One stacked run of the confirmation seeds with `values` as `algo.*` overrides."""
+    """One stacked run of the confirmation seeds with `values` as `algo.*` overrides. The
+    folder is quoted: a variant study's folder holds `=` (`confirm/podqn@front_end=linear/`),
+    which Hydra's override grammar would otherwise refuse."""
     seeds = ",".join(str(seed) for seed in CONFIRM_SEEDS)
     return [
         sys.executable, "-m", "benchmarks.train", "--config-name", "tune",
-        f"algo={algo}", f"env={scenario}", f"out_dir={out_dir}",
+        f"algo={algo}", f"env={scenario}", f"out_dir={tune._quoted(str(out_dir))}",
         f"seed={CONFIRM_SEEDS[0]}", f"seeds=[{seeds}]",
         *(f"algo.{key}={value!r}" for key, value in values.items()), *overrides,
     ]  # fmt: skip

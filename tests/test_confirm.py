@@ -7,6 +7,7 @@ import optuna
 import pandas as pd
 import pytest
 import yaml
+from hydra.core.override_parser.overrides_parser import OverridesParser
 
 from benchmarks import confirm, tune
 from tests.conftest import compose_config, scenario_without_adopted_values
@@ -38,6 +39,20 @@ def test_an_unfinished_study_is_not_confirmed(tmp_path):
     _study(tmp_path / "unknown", [9.0, 10.0], planned=24)
     with pytest.raises(SystemExit, match="2 of 24 trials"):
         confirm.confirm("dqn", "unknown", 1, tmp_path / "unknown", tmp_path / "export", [])
+
+
+def test_a_variant_studys_folder_is_one_hydra_override(tmp_path):
+    """A variant study's confirmation folder holds `=`; unquoted, Hydra refused the whole
+    command (`mismatched input '='`) and the variant could not be confirmed."""
+    folder = tmp_path / "confirm" / "podqn@front_end=linear" / "incumbent"
+    values = {"lr": 3e-3, "target_update": "soft"}
+    command = confirm.train_command("podqn", "unknown", folder, values, ["algo.front_end=linear"])
+    assert command[1:5] == ["-m", "benchmarks.train", "--config-name", "tune"]
+    parsed = OverridesParser.create().parse_overrides(command[5:])
+    given = {override.get_key_element(): override.value() for override in parsed}
+    assert given["out_dir"] == str(folder)
+    assert given["algo.lr"] == 3e-3 and given["algo.target_update"] == "soft"
+    assert given["algo.front_end"] == "linear"
 
 
 @pytest.mark.xdist_group("sweep")
