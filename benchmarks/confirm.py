@@ -67,7 +67,7 @@ def train_command(algo: str, scenario: str, out_dir: Path, values: dict, overrid
     seeds = ",".join(str(seed) for seed in CONFIRM_SEEDS)
     return [
         sys.executable, "-m", "benchmarks.train", "--config-name", "tune",
-        f"algo={algo}", f"env={scenario}", f"out_dir={tune._quoted(str(out_dir))}",
+        f"algo={algo}", f"env={scenario}", f"out_dir={tune.quote_override(str(out_dir))}",
         f"seed={CONFIRM_SEEDS[0]}", f"seeds=[{seeds}]",
         *(f"algo.{key}={value!r}" for key, value in values.items()), *overrides,
     ]  # fmt: skip

@@ -130,7 +130,7 @@ def restore_committed(out: Path, name: str, export_dir: Path) -> bool:
     return True
 
 
-def _quoted(value: str) -> str:
+def quote_override(value: str) -> str:
     """A Hydra override value in single quotes, read verbatim (`=`, `@`, `,` included)."""
     return "'" + value.replace("\\", "\\\\").replace("'", "\\'") + "'"
 
@@ -139,14 +139,15 @@ def sweep_overrides(
     algo: str, scenario: str, space: str, out: Path, name: str, trials: int, jobs: int,
     done: int,
 ) -> list[str]:  # fmt: skip
-    """The sweep's Hydra overrides for `trials` more trials of study `name`. Its name and
-    file are quoted: a variant's name holds `=` (`podqn@front_end=linear`), which Hydra's
+    """The sweep's Hydra overrides for `trials` more trials of study `name`. Its name, file
+    and folder are quoted: a variant's name holds `=` (`podqn@front_end=linear`), which Hydra's
     override grammar would otherwise refuse as a second assignment."""
     return [
-        f"algo={algo}", f"env={scenario}", f"tune_space={space}", f"out_dir={out}",
-        f"hydra.sweeper.study_name={_quoted(name)}", f"hydra.sweeper.n_trials={trials}",
+        f"algo={algo}", f"env={scenario}", f"tune_space={space}",
+        f"out_dir={quote_override(str(out))}",
+        f"hydra.sweeper.study_name={quote_override(name)}", f"hydra.sweeper.n_trials={trials}",
         f"hydra.sweeper.n_jobs={jobs}", f"hydra.launcher.n_jobs={jobs}",
-        f"hydra.sweeper.storage={_quoted(storage_url(out, name))}",
+        f"hydra.sweeper.storage={quote_override(storage_url(out, name))}",
         f"hydra.sweeper.sampler.seed={SAMPLER_SEED + done}",
     ]  # fmt: skip
 

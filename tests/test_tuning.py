@@ -235,10 +235,12 @@ def test_a_variant_studys_name_and_file_survive_hydras_override_grammar(tmp_path
     from hydra.core.override_parser.overrides_parser import OverridesParser
 
     name = tune.study_name("podqn", ["algo.front_end=linear"])
-    overrides = tune.sweep_overrides("podqn", "unknown", "wide", tmp_path, name, 24, 1, 0)
+    out = tmp_path / "runs@x=y"  # a folder of the user's, `=` and all
+    overrides = tune.sweep_overrides("podqn", "unknown", "wide", out, name, 24, 1, 0)
     parsed = {
         o.key_or_group: o.value() for o in OverridesParser.create().parse_overrides(overrides)
     }
     assert parsed["hydra.sweeper.study_name"] == "podqn@front_end=linear"
-    assert parsed["hydra.sweeper.storage"] == tune.storage_url(tmp_path, name)
+    assert parsed["hydra.sweeper.storage"] == tune.storage_url(out, name)
+    assert parsed["out_dir"] == str(out)
     assert parsed["hydra.sweeper.n_trials"] == 24
