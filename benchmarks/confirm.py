@@ -20,7 +20,10 @@ It writes `<export>/<scenario>/<study>_confirm.csv` (one row per candidate and s
 Each candidate trains in `<out>/<scenario>/confirm/<study>/<candidate>/`, so an
 interrupted confirmation resumes (finished seeds are skipped). `--adopt` then writes the
 winner's values as the scenario's defaults (`benchmarks.tune.adopt`) and moves the
-learner's committed cells trained with the old values to their `hparams=search` folders.
+learner's committed cells trained with the old values to their `hparams=search` folders;
+a variant study's winner becomes the variant's own `hparams` choice instead
+(`benchmarks.tune.adopt_variant`: `hparams=front_end-linear` for `podqn@front_end=linear`),
+and the learner's defaults and cells stay as they are.
 """
 
 from __future__ import annotations
@@ -188,6 +191,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         written = adopt_confirmed(document)
         if written is None:
             print(f"[confirm] {args.algo} keeps its defaults on {args.scenario}")
+        elif document["study"] != args.algo:  # the learner's own defaults are unchanged
+            choice = tune.variant_choice(document["study"])
+            print(f"[confirm] adopted: {written.relative_to(tune.ROOT)}; run it with "
+                  f"algo={args.algo} hparams={choice} env={args.scenario}")  # fmt: skip
         else:
             print(f"[confirm] adopted: {written.relative_to(tune.ROOT)}")
             rehome(tune.ROOT / "results" / "grids", args.scenario, args.algo)

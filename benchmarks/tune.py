@@ -253,14 +253,59 @@ def adopted_defaults(defaults_dir: Path = DEFAULTS_DIR) -> list[tuple[str, str]]
     )
 
 
+def variant_choice(study: str) -> str:
+    """The `hparams` choice that runs a variant study's adopted values, from the study's
+    fixed overrides: `podqn@front_end=linear` -> `front_end-linear` (`=` and `,` would
+    not parse as a Hydra group choice, so they become `-` and `+`)."""
+    fixed = study.partition("@")[2]
+    if not fixed:
+        raise ValueError(f"{study} is not a variant study")
+    return fixed.replace("=", "-").replace(",", "+")
+
+
+def adopt_variant(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
+    """A variant's confirmed values are not its learner's defaults (the learner keeps its
+    own), so they get an `hparams` choice of their own: `conf/hparams/<choice>.yaml` sets
+    the variant's fixed fields and `conf/hparams_by_scenario/<choice>_<scenario>_<algo>.yaml`
+    its values on the scenario, which the env preset picks as it picks a learner's. So
+    `algo=podqn hparams=front_end-linear env=unknown` is the variant with its `unknown`
+    values, and on a scenario without its study, the variant with search's."""
+    algo, scenario, study = document["algo"], document["scenario"], document["study"]
+    choice = variant_choice(study)
+    fields = {}
+    for part in study.partition("@")[2].split(","):
+        key, _, value = part.partition("=")
+        fields[key] = yaml.safe_load(value)
+    choice_file = defaults_dir.parent / "hparams" / f"{choice}.yaml"
+    choice_file.parent.mkdir(parents=True, exist_ok=True)
+    header = (
+        "# @package _global_\n"
+        f"# {study} (SPEC §9 ablation) with its own tuned values where its study was\n"
+        f"# confirmed (conf/hparams_by_scenario/{choice}_<scenario>_{algo}.yaml), search's\n"
+        f"# elsewhere; written by `benchmarks.confirm --adopt`.\n"
+    )
+    atomic_write_text(choice_file, header + yaml.safe_dump({"algo": fields}, sort_keys=True))
+    path = defaults_dir / f"{choice}_{scenario}_{algo}.yaml"
+    header = (
+        "# @package algo\n"
+        f"# {study}'s values on env={scenario} with hparams={choice}: trial "
+        f"{document['best_trial']} of\n# results/tuning/{scenario}/{study}_trials.csv, "
+        f"confirmed on fresh seeds at {document['confirm_mean']:.2f}\n"
+        f"# ({study}_confirm.yaml); written by `benchmarks.confirm --adopt`.\n"
+    )
+    defaults_dir.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, header + yaml.safe_dump(document["values"], sort_keys=True))
+    return path
+
+
 def adopt(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
-    """Make a study's best values its scenario's defaults for its learner."""
+    """Make a study's best values its scenario's defaults for its learner (a variant
+    study's: for the variant's own `hparams` choice, `adopt_variant`)."""
     algo, scenario = document["algo"], document["scenario"]
     if document["study"] != algo:
-        raise SystemExit(
-            f"[tune] {document['study']} is a variant; its values are not {algo}'s defaults "
-            "(pass them as overrides where the variant runs)"
-        )
+        if "confirm_mean" not in document:
+            raise SystemExit(f"[tune] {document['study']}: a variant adopts confirmed values only")
+        return adopt_variant(document, defaults_dir)
     if scenario == "search":
         raise SystemExit(
             "[tune] search's values are conf/algo/<algo>.yaml, every scenario's fallback: "

@@ -61,14 +61,16 @@ def test_a_learners_defaults_on_a_scenario_are_its_committed_studys_values(path)
     then conf/hparams_by_scenario/ holds that trial's values, picked by the env preset
     (SPEC §9); otherwise the scenario composes search's values."""
     best = yaml.safe_load(path.read_text())
-    if best["study"] != best["algo"]:
-        pytest.skip(f"{best['study']} is a variant: its values are overrides, not defaults")
-    algo, scenario = best["algo"], best["scenario"]
-    composed = compose_config(f"algo={algo}", f"env={scenario}").algo
+    algo, scenario, study = best["algo"], best["scenario"], best["study"]
+    # A variant's adopted values are its own `hparams` choice (tune.adopt_variant).
+    choice = [] if study == algo else [f"hparams={tune.variant_choice(study)}"]
+    verdict = path.with_name(f"{study}_confirm.yaml")
+    if choice and not (verdict.is_file() and yaml.safe_load(verdict.read_text())["adopt"]):
+        pytest.skip(f"{study} is a variant without adopted values")
+    composed = compose_config(f"algo={algo}", f"env={scenario}", *choice).algo
     if scenario == "search":
         assert {key: getattr(composed, key) for key in best["values"]} == best["values"]
         return
-    verdict = path.with_name(f"{algo}_confirm.yaml")
     decision = yaml.safe_load(verdict.read_text()) if verdict.is_file() else {"adopt": False}
     if not decision["adopt"]:
         assert composed == compose_config(f"algo={algo}", f"env={scenario}", "hparams=search").algo
@@ -83,6 +85,16 @@ def test_every_scenario_defaults_file_comes_from_a_confirmation_its_trial_won():
         verdict = tune.ROOT / "results" / "tuning" / scenario / f"{algo}_confirm.yaml"
         assert verdict.is_file(), f"{path.name} has no confirmation {verdict}"
         assert yaml.safe_load(verdict.read_text())["adopt"], f"{verdict} kept the incumbent"
+    # A variant's files: one per confirmation a variant's trial won, none other.
+    won = {
+        f"{tune.variant_choice(d['study'])}_{d['scenario']}_{d['algo']}.yaml"
+        for path in (tune.ROOT / "results" / "tuning").glob("*/*@*_confirm.yaml")
+        if (d := yaml.safe_load(path.read_text()))["adopt"]
+    }
+    variant_files = {p.name for p in tune.DEFAULTS_DIR.glob("*.yaml")} - {
+        tune.defaults_file(s, a).name for s, a in tune.adopted_defaults()
+    }
+    assert variant_files == won
 
 
 def _scenario_defaults(tmp_path, *overrides):
@@ -173,12 +185,40 @@ def test_a_study_resumes_to_its_trial_count_exports_and_adopts(tmp_path):
     assert {key: getattr(algo, key) for key in best["values"]} == best["values"]
 
 
-def test_adopt_refuses_a_variant_and_search():
+def test_adopt_refuses_an_unconfirmed_variant_and_search():
     document = {"algo": "podqn", "study": "podqn@front_end=linear", "scenario": "unknown"}
-    with pytest.raises(SystemExit, match="variant"):
+    with pytest.raises(SystemExit, match="a variant adopts confirmed values only"):
         tune.adopt(document)
     with pytest.raises(SystemExit, match="conf/algo"):
         tune.adopt({**document, "study": "podqn", "scenario": "search"})
+
+
+def test_a_confirmed_variant_becomes_an_hparams_choice_and_leaves_its_learner_alone(tmp_path):
+    """A variant's confirmed values run as `hparams=<choice>`: its fixed fields and, on the
+    scenario it was tuned on, its values; search's values elsewhere; PODQN itself unchanged."""
+    study = "podqn@front_end=linear,recurrent=false"
+    assert tune.variant_choice(study) == "front_end-linear+recurrent-false"
+    values = {"lr": 0.0042, "updates_per_episode": 16, "tau": 0.0056}
+    document = {
+        "algo": "podqn", "study": study, "scenario": SCRATCH, "best_value": 12.3,
+        "best_trial": 21, "confirm_mean": 11.48, "values": values,
+    }  # fmt: skip
+    written = tune.adopt(document, tmp_path / "hparams_by_scenario")
+    assert written.name == f"front_end-linear+recurrent-false_{SCRATCH}_podqn.yaml"
+    assert (tmp_path / "hparams" / "front_end-linear+recurrent-false.yaml").is_file()
+
+    def podqn(*overrides):
+        search_path = f"hydra.searchpath=[file://{tmp_path}]"
+        return compose_config(search_path, "algo=podqn", *overrides).algo
+
+    tuned = podqn(f"env={SCRATCH}", "hparams=front_end-linear+recurrent-false")
+    assert (tuned.front_end, tuned.recurrent) == ("linear", False)
+    assert {key: getattr(tuned, key) for key in values} == values
+    untuned = podqn("env=search", "hparams=front_end-linear+recurrent-false")
+    assert untuned == podqn("env=search", "algo.front_end=linear", "algo.recurrent=false")
+    assert podqn(f"env={SCRATCH}") == podqn(f"env={SCRATCH}", "hparams=search")  # PODQN's own
+    assert tuned == podqn(f"env={SCRATCH}", "algo.front_end=linear", "algo.recurrent=false",
+                          *(f"algo.{key}={value}" for key, value in values.items()))  # fmt: skip
 
 
 def _dummy_study(out, name, values, space="wide", planned=24):
