@@ -35,9 +35,8 @@ def _run_folder(row: pd.Series) -> Path:
 
 
 def test_the_committed_reports_are_found():
-    assert {"search", "paper", "unknown", "large", "long", "ablations/unknown"} <= set(
-        _ids(REPORTS)
-    )
+    expected = {"search", "paper", "unknown", "large", "long", "ablations/unknown", "apf"}
+    assert expected | {"ablations/unknown-memory", "ablations/search-memory"} <= set(_ids(REPORTS))
 
 
 @pytest.mark.parametrize("report", REPORTS, ids=_ids(REPORTS))
