@@ -35,8 +35,9 @@ def _run_folder(row: pd.Series) -> Path:
 
 
 def test_the_committed_reports_are_found():
-    expected = {"search", "paper", "unknown", "large", "long", "ablations/unknown", "apf"}
-    assert expected | {"ablations/unknown-memory", "ablations/search-memory"} <= set(_ids(REPORTS))
+    expected = {"search", "paper", "unknown", "large", "long", "apf"}
+    expected |= {f"ablations/{s}{kind}" for s in ("unknown", "search") for kind in ("", "-memory")}
+    assert expected <= set(_ids(REPORTS))
 
 
 @pytest.mark.parametrize("report", REPORTS, ids=_ids(REPORTS))
