@@ -277,14 +277,13 @@ def adopt_variant(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
         key, _, value = part.partition("=")
         fields[key] = yaml.safe_load(value)
     choice_file = defaults_dir.parent / "hparams" / f"{choice}.yaml"
-    choice_file.parent.mkdir(parents=True, exist_ok=True)
     header = (
         "# @package _global_\n"
         f"# {study} (SPEC §9 ablation) with its own tuned values where its study was\n"
         f"# confirmed (conf/hparams_by_scenario/{choice}_<scenario>_{algo}.yaml), search's\n"
         f"# elsewhere; written by `benchmarks.confirm --adopt`.\n"
     )
-    atomic_write_text(choice_file, header + yaml.safe_dump({"algo": fields}, sort_keys=True))
+    _write_values(choice_file, header, {"algo": fields})
     path = defaults_dir / f"{choice}_{scenario}_{algo}.yaml"
     header = (
         "# @package algo\n"
@@ -293,8 +292,13 @@ def adopt_variant(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
         f"confirmed on fresh seeds at {document['confirm_mean']:.2f}\n"
         f"# ({study}_confirm.yaml); written by `benchmarks.confirm --adopt`.\n"
     )
-    defaults_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, header + yaml.safe_dump(document["values"], sort_keys=True))
+    return _write_values(path, header, document["values"])
+
+
+def _write_values(path: Path, header: str, values: dict) -> Path:
+    """A config file Hydra composes (a choice or a scenario's values): header, then values."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write_text(path, header + yaml.safe_dump(values, sort_keys=True))
     return path
 
 
@@ -323,9 +327,7 @@ def adopt(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
         f"# results/tuning/{scenario}/{algo}_trials.csv (objective {document['best_value']:.2f})"
         f"{confirmed}; written by `benchmarks.confirm --adopt`.\n"
     )
-    defaults_dir.mkdir(parents=True, exist_ok=True)
-    atomic_write_text(path, header + yaml.safe_dump(document["values"], sort_keys=True))
-    return path
+    return _write_values(path, header, document["values"])
 
 
 def main(argv: Sequence[str] | None = None) -> int:
