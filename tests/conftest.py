@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -22,6 +23,20 @@ def compose_config(*overrides: str, typed: bool = True):
     with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
         cfg = compose("config", overrides=["progress=false", *overrides])
     return OmegaConf.to_object(cfg) if typed else cfg
+
+
+def make_dry_run(target: str, *arguments: str) -> subprocess.CompletedProcess:
+    """`make -n <target>`: what it would run, without running it (STAMP= : never
+    bootstrap the shared virtualenv from a test)."""
+    command = ["make", "--no-print-directory", "-n", target, "STAMP=", *arguments]
+    return subprocess.run(command, cwd=CONF_DIR.parent, capture_output=True, text=True, timeout=120)
+
+
+def dry_run_commands(run: subprocess.CompletedProcess) -> list[str]:
+    """A dry run's commands, one each: continued lines joined, `&&` chains split, spaces
+    normalised."""
+    lines = run.stdout.replace("\\\n", " ").splitlines()
+    return [" ".join(command.split()) for line in lines for command in line.split("&&")]
 
 
 def scenario_without_adopted_values() -> str:

@@ -7,7 +7,6 @@ parameter order, same random draws, so every committed PODQN result stands.
 
 from __future__ import annotations
 
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -28,7 +27,7 @@ from benchmarks.report.paper_numbers import display_name
 from conf.checks import ConfigValueError
 from conf.run_identity import folder_variant
 from envs import UAVSearchEnv
-from tests.conftest import compose_config
+from tests.conftest import compose_config, dry_run_commands, make_dry_run
 from tests.test_train_seeds import learners_with_one_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -213,17 +212,10 @@ def test_the_ablations_of_one_entry_are_drawn_apart():
     assert len({str(style.dashes) for style in styles}) == len(labels)
 
 
-def make_dry_run(*arguments: str, target: str = "ablate") -> subprocess.CompletedProcess:
-    # STAMP= : never bootstrap the (shared) virtualenv from a test
-    command = ["make", "--no-print-directory", "-n", target, "STAMP=", *arguments]
-    return subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
-
-
 def test_make_ablate_trains_every_variant_and_reports_only_those_rows():
-    run = make_dry_run("SCENARIO=unknown")
+    run = make_dry_run("ablate", "SCENARIO=unknown")
     assert run.returncode == 0, run.stderr
-    lines = run.stdout.replace("\\\n", " ").splitlines()  # continued lines joined
-    commands = [" ".join(c.split()) for line in lines for c in line.split("&&")]
+    commands = dry_run_commands(run)
     train = [c for c in commands if "benchmarks.train" in c]
     for command in train:
         for part in ("-m ", "env=unknown", "env.n_uavs=5,4,3", "'seeds=[0,1,2,3,4]'",
@@ -241,7 +233,7 @@ def test_make_ablate_trains_every_variant_and_reports_only_those_rows():
 
 @pytest.mark.parametrize("arguments", [(), ("SCENARIO=nowhere",)])
 def test_make_ablate_without_a_known_scenario_stops_with_usage(arguments):
-    run = make_dry_run(*arguments)
+    run = make_dry_run("ablate", *arguments)
     assert run.returncode == 2 and "usage: make ablate SCENARIO=" in run.stderr
     assert "benchmarks.train" not in run.stdout
 
@@ -249,9 +241,9 @@ def test_make_ablate_without_a_known_scenario_stops_with_usage(arguments):
 def test_make_results_apf_trains_without_the_field_and_reports_both_scenarios():
     """The potential-field comparison: the same entries with `env.apf=false`, whose runs
     land in the scenario folder the report is then pointed at beside `search`."""
-    run = make_dry_run(target="results-apf")
+    run = make_dry_run("results-apf")
     assert run.returncode == 0, run.stderr
-    commands = [" ".join(line.split()) for line in run.stdout.replace("\\\n", " ").splitlines()]
+    commands = dry_run_commands(run)
     (train,) = [c for c in commands if "benchmarks.train" in c]
     for part in ("env=search", "env.apf=false", "'seeds=[0,1,2,3,4]'", "out_dir=results/grids"):
         assert part in train, (part, train)
@@ -264,9 +256,9 @@ def test_make_results_apf_trains_without_the_field_and_reports_both_scenarios():
 
 
 def test_make_ablate_memory_drops_the_gru_from_the_linear_variant_and_reports_the_pair():
-    run = make_dry_run("SCENARIO=unknown", target="ablate-memory")
+    run = make_dry_run("ablate-memory", "SCENARIO=unknown")
     assert run.returncode == 0, run.stderr
-    commands = [" ".join(line.split()) for line in run.stdout.replace("\\\n", " ").splitlines()]
+    commands = dry_run_commands(run)
     train = [c for c in commands if "benchmarks.train" in c]
     assert all("env=unknown" in c and "'seeds=[0,1,2,3,4]'" in c for c in train), train
     variants = [c.split("algo=podqn", 1)[1].strip() for c in train if "algo=podqn " in c]
@@ -283,5 +275,5 @@ def test_make_ablate_memory_drops_the_gru_from_the_linear_variant_and_reports_th
 
 
 def test_make_ablate_memory_without_a_known_scenario_stops_with_usage():
-    run = make_dry_run("SCENARIO=nowhere", target="ablate-memory")
+    run = make_dry_run("ablate-memory", "SCENARIO=nowhere")
     assert run.returncode == 2 and "usage: make ablate-memory SCENARIO=" in run.stderr

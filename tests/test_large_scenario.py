@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import subprocess
 from pathlib import Path
 
 import pytest
@@ -15,7 +14,7 @@ from algos import ALGORITHMS, AlgoConfig, get_algorithm
 from algos.prior_clusters import SEEK_RADIUS, cluster_plan, ring, single_linkage
 from envs import EnvConfig, UAVSearchEnv
 from envs.dynamics import pairwise_offsets
-from tests.conftest import CONF_DIR, compose_config
+from tests.conftest import CONF_DIR, compose_config, dry_run_commands, make_dry_run
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -111,10 +110,9 @@ def test_prior_seek_and_oracle_use_the_clusters_of_the_targets_file(name):
 
 def results_large_dry_run(*arguments: str) -> list[str]:
     """The commands `make results-large` would run (STAMP= : never touch the venv)."""
-    command = ["make", "--no-print-directory", "-n", "results-large", "STAMP=", *arguments]
-    run = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    run = make_dry_run("results-large", *arguments)
     assert run.returncode == 0, run.stderr
-    return [" ".join(line.split()) for line in run.stdout.replace("\\\n", " ").splitlines()]
+    return dry_run_commands(run)
 
 
 def test_make_results_large_runs_every_entry_at_10_and_20_uavs_as_a_slurm_array():
