@@ -153,7 +153,9 @@ def test_aggregates_match_rliable_on_the_same_scores(sweep: Path) -> None:
     results = pd.read_csv(sweep / "results.csv")
     frame = pd.read_csv(sweep / "aggregate.csv")
     assert list(frame.columns) == list(aggregate.COLUMNS)
-    assert set(frame["scope"]) == {"paper", "search", "all"}
+    tasks = {f"{s}/n{n}" for s in SCENARIOS for n in (3, 4)}  # per-task P(improvement)
+    assert set(frame["scope"]) == {"paper", "search", "all", *tasks}
+    assert set(frame[frame["scope"].isin(tasks)]["statistic"]) == {"probability_of_improvement"}
 
     def matrix(algo: str, scope: str) -> np.ndarray:
         chosen = results[results["algo"] == algo]
@@ -187,9 +189,60 @@ def test_aggregates_match_rliable_on_the_same_scores(sweep: Path) -> None:
         row = row[row["scope"] == "all"].iloc[0]
         assert row["value"] == pytest.approx(point, abs=1e-9)
         assert (row["ci_low"], row["ci_high"]) == pytest.approx(tuple(interval.ravel()), abs=1e-9)
+    # Per task: rliable on that one task's runs (podqn's 4 runs at paper n=3, none left out).
+    one_task = frame[(frame["scope"] == "paper/n3") & (frame["versus"] == "dqn")].iloc[0]
+    x = results[(results.algo == "podqn") & (results.scenario == "paper") & (results.n_uavs == 3)]
+    x = x.sort_values("seed")["last_normalised_score"].to_numpy()[:, None]
+    y = matrix("dqn", "paper")[:, :1]  # tasks in order: (paper, 3) first
+    point, interval = rliable_direct([x, y], metrics.probability_of_improvement)
+    assert (one_task["n_tasks"], one_task["n_runs"], one_task["runs_left_out"]) == (1, 7, 0)
+    assert one_task["value"] == pytest.approx(point, abs=1e-9)
+    assert (one_task["ci_low"], one_task["ci_high"]) == pytest.approx(
+        tuple(interval.ravel()), abs=1e-9
+    )
     markdown = (sweep / "aggregate.md").read_text()
     assert "### Probability of improvement of PODQN" in markdown
-    assert "| all | DQN |" in markdown
+    assert "| all | DQN |" in markdown and "| paper/n3 | DQN |" in markdown
+    assert "gap from the best reference" not in markdown  # no ceiling row in this sweep
+
+
+def test_the_gap_closed_to_the_ceiling_is_each_runs_share_of_it() -> None:
+    """Normalised scores (best reference = 1 in every task) by hand: at n=3 the oracle's
+    mean is 3, so a run at 2 closes half the gap and one at 1.5 a quarter; at n=4 the
+    oracle is not above the best reference, so that task has no gap to close."""
+    scores = {
+        ("random", 3): [0.0, 0.0], ("lawnmower", 3): [0.8, 1.2], ("oracle", 3): [3.0, 3.0],
+        ("podqn", 3): [2.0, 1.5], ("random", 4): [0.0, 0.0], ("lawnmower", 4): [1.0, 1.0],
+        ("oracle", 4): [1.0, 1.0], ("podqn", 4): [0.5, 0.9],
+    }  # fmt: skip
+    results = pd.DataFrame(
+        [
+            {"algo": algo, "scenario": "unknown", "n_uavs": n, "seed": seed,
+             "last_normalised_score": value}
+            for (algo, n), values in scores.items()
+            for seed, value in enumerate(values)
+        ]
+    )  # fmt: skip
+    algos = ["random", "lawnmower", "oracle", "podqn"]
+    frame = aggregate.aggregate_frame(results, ["unknown"], algos, "podqn", REPS)
+    gaps = frame[frame["statistic"] == "gap_closed"].set_index(["scope", "algo"])
+    assert set(gaps["versus"]) == {"oracle"}
+    assert set(gaps.index) == {(scope, a) for scope in ("unknown", "unknown/n3")
+                               for a in ("random", "lawnmower", "podqn")}  # fmt: skip
+    podqn = gaps.loc[("unknown", "podqn")]
+    assert podqn["value"] == pytest.approx(0.375) and podqn["n_tasks"] == 1
+    assert podqn["ci_low"] >= 0.25 - 1e-12 and podqn["ci_high"] <= 0.5 + 1e-12
+    assert gaps.loc[("unknown/n3", "lawnmower"), "value"] == pytest.approx(0.0)
+    assert gaps.loc[("unknown/n3", "random"), "value"] == pytest.approx(-0.5)
+    # P(improvement) per task as well: podqn above every lawnmower run at n=3, below at n=4.
+    improvement = frame[frame["statistic"] == "probability_of_improvement"]
+    by_scope = improvement[improvement["versus"] == "lawnmower"].set_index("scope")["value"]
+    assert by_scope["unknown/n3"] == pytest.approx(1.0)
+    assert by_scope["unknown/n4"] == pytest.approx(0.0)
+    assert by_scope["unknown"] == pytest.approx(0.5)
+    text = aggregate.aggregate_markdown(frame, algos, 5, REPS, "podqn")
+    assert "### Share of the gap from the best reference to the Oracle closed" in text
+    assert "| PODQN | 0.38 [" in text and "| unknown | unknown/n3 |" in text
 
 
 def test_rliable_figures_are_written(sweep: Path) -> None:

@@ -5,9 +5,12 @@ the cell score (mean of its last K evaluations). For every algorithm label and e
 scope (each scenario, its UAV counts as tasks; and `all`, every scenario and UAV count),
 rliable's mean, median, IQM and optimality gap with stratified-bootstrap 95% CIs; and
 the probability that the focus algorithm (PODQN) improves on each other label, on the
-tasks both ran. Tasks whose normaliser is undefined (no `random` or no reference run in
-that scenario and UAV count) are left out, as are runs beyond the smallest run count of
-an algorithm's tasks (rliable needs `runs x tasks`): `runs_left_out` counts them.
+tasks both ran, also per task (scope `<scenario>/n<count>`) where a scenario has several;
+and, with a ceiling row (the oracle), the share of the gap from the best reference to
+the ceiling that each label closes (`gap_closed`). Tasks whose normaliser is undefined
+(no `random` or no reference run in that scenario and UAV count) are left out, as are
+runs beyond the smallest run count of an algorithm's tasks (rliable needs `runs x
+tasks`): `runs_left_out` counts them.
 """
 
 from __future__ import annotations
@@ -17,6 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 import pandas as pd
 
+from algos.registry import CEILINGS
 from benchmarks.report import statistics
 from benchmarks.report.paper_numbers import display_name
 
@@ -48,13 +52,92 @@ def task_scores(
 
 
 def scope_tasks(tasks: Sequence[Task], scope: str) -> list[Task]:
-    """The tasks of a scope: one scenario's UAV counts, or every task for `all`."""
-    return sorted(t for t in tasks if scope == ALL or t[0] == scope)
+    """The tasks of a scope: one scenario's UAV counts, one task (`task_scope`), or every
+    task for `all`."""
+    return sorted(t for t in tasks if scope in (ALL, t[0], task_scope(t)))
+
+
+def task_scope(task: Task) -> str:
+    """The scope of one task: `unknown/n4`."""
+    return f"{task[0]}/n{task[1]}"
 
 
 def scopes_of(scenarios: Sequence[str]) -> list[str]:
     """Each scenario, then `all` when there is more than one."""
     return [*scenarios, ALL] if len(scenarios) > 1 else list(scenarios)
+
+
+def task_scopes(scores: dict[str, dict[Task, np.ndarray]], scenarios: Sequence[str]) -> list[str]:
+    """Each task's own scope, for the scenarios with several tasks (one task's scope would
+    repeat its scenario's)."""
+    tasks = sorted({t for by_task in scores.values() for t in by_task if t[0] in scenarios})
+    return [task_scope(t) for t in tasks if sum(other[0] == t[0] for other in tasks) > 1]
+
+
+def _aggregate_rows(scores, scope: str, algos: Sequence[str], reps: int) -> list[tuple]:
+    """The four aggregates of each label over the scope's tasks."""
+    matrices: dict[str, np.ndarray] = {}
+    counts: dict[str, tuple[int, int, int]] = {}
+    for algo in algos:
+        tasks = scope_tasks(list(scores.get(algo, {})), scope)
+        if tasks:
+            matrix, left_out = statistics.stack_runs([scores[algo][t] for t in tasks])
+            matrices[algo] = matrix
+            counts[algo] = (len(tasks), matrix.size, left_out)
+    return [
+        (scope, algo, name, None, value, low, high, *counts[algo])
+        for algo, estimates in statistics.aggregate_intervals(matrices, reps).items()
+        for name, (value, low, high) in estimates.items()
+    ]
+
+
+def _improvement_rows(scores, scope: str, algos: Sequence[str], focus: str, reps: int):
+    """P(focus > other) over the tasks of the scope both ran."""
+    rows = []
+    for other in algos:
+        if focus not in scores or other == focus or other not in scores:
+            continue
+        shared = sorted(set(scope_tasks(list(scores[focus]), scope)) & set(scores[other]))
+        if not shared:
+            continue
+        x, left_x = statistics.stack_runs([scores[focus][t] for t in shared])
+        y, left_y = statistics.stack_runs([scores[other][t] for t in shared])
+        value, low, high = statistics.probability_of_improvement(x, y, reps)
+        runs = (len(shared), x.size + y.size, left_x + left_y)
+        rows.append((scope, focus, "probability_of_improvement", other, value, low, high, *runs))
+    return rows
+
+
+def _gap_rows(scores, scope: str, algos: Sequence[str], reps: int) -> list[tuple]:
+    """The share of the gap from the best reference (normalised score 1) to a ceiling's
+    mean that each label's runs close, `(score - 1) / (ceiling - 1)` per run, averaged
+    over runs and tasks with a stratified-bootstrap CI. Like the normalised score it holds
+    its two ends fixed at their means (the uncertainty of a lead over the reference is
+    P(improvement)'s); tasks where the ceiling is not above the best reference are left
+    out (no gap to close)."""
+    rows = []
+    for ceiling in (c for c in CEILINGS if c in scores):
+        heights = {t: float(np.mean(v)) - 1.0 for t, v in scores[ceiling].items()}
+        for algo in algos:
+            if algo == ceiling or algo not in scores:
+                continue
+            tasks = [t for t in scope_tasks(list(scores[algo]), scope) if heights.get(t, 0) > 0]
+            if not tasks:
+                continue
+            shares = [(scores[algo][t] - 1.0) / heights[t] for t in tasks]
+            matrix, left_out = statistics.stack_runs(shares)
+            points, intervals = statistics.interval_estimates({"gap": matrix}, _task_mean, reps)
+            low, high = intervals["gap"].ravel()
+            rows.append(
+                (scope, algo, "gap_closed", ceiling, float(points["gap"]), float(low),
+                 float(high), len(tasks), matrix.size, left_out)
+            )  # fmt: skip
+    return rows
+
+
+def _task_mean(scores: np.ndarray) -> float:
+    """The mean over tasks of each task's mean over runs."""
+    return float(np.mean(statistics.column_means(scores)))
 
 
 def aggregate_frame(
@@ -66,39 +149,20 @@ def aggregate_frame(
 ) -> pd.DataFrame:
     """One row per (scope, algo, statistic[, versus]): value and 95% CI; `COLUMNS`."""
     scores = task_scores(results)
-    rows = []
-    for scope in scopes_of(scenarios):
-        matrices: dict[str, np.ndarray] = {}
-        counts: dict[str, tuple[int, int, int]] = {}
-        for algo in algos:
-            tasks = scope_tasks(list(scores.get(algo, {})), scope)
-            if tasks:
-                matrix, left_out = statistics.stack_runs([scores[algo][t] for t in tasks])
-                matrices[algo] = matrix
-                counts[algo] = (len(tasks), matrix.size, left_out)
-        for algo, estimates in statistics.aggregate_intervals(matrices, reps).items():
-            for name, (value, low, high) in estimates.items():
-                rows.append((scope, algo, name, None, value, low, high, *counts[algo]))
-        if focus not in scores:
-            continue
-        for other in algos:
-            if other == focus or other not in scores:
-                continue
-            shared = sorted(set(scope_tasks(list(scores[focus]), scope)) & set(scores[other]))
-            if not shared:
-                continue
-            x, left_x = statistics.stack_runs([scores[focus][t] for t in shared])
-            y, left_y = statistics.stack_runs([scores[other][t] for t in shared])
-            value, low, high = statistics.probability_of_improvement(x, y, reps)
-            runs = (len(shared), x.size + y.size, left_x + left_y)
-            rows.append(
-                (scope, focus, "probability_of_improvement", other, value, low, high, *runs)
-            )
+    scopes, rows = scopes_of(scenarios), []
+    for scope in scopes:
+        rows += _aggregate_rows(scores, scope, algos, reps)
+    for scope in [*scopes, *task_scopes(scores, scenarios)]:
+        rows += _improvement_rows(scores, scope, algos, focus, reps)
+        rows += _gap_rows(scores, scope, algos, reps)
     return pd.DataFrame(rows, columns=list(COLUMNS))
 
 
 def _interval(row: pd.Series) -> str:
-    return f"{row['value']:.2f} [{row['ci_low']:.2f}, {row['ci_high']:.2f}]"
+    def number(value: float) -> str:
+        return f"{value:.2f}".replace("-0.00", "0.00")  # no sign on what rounds to zero
+
+    return f"{number(row['value'])} [{number(row['ci_low'])}, {number(row['ci_high'])}]"
 
 
 def aggregate_markdown(
@@ -152,4 +216,34 @@ def aggregate_markdown(
                 f"| {row['scope']} | {display_name(row['versus'])} | {_interval(row)} | "
                 f"{int(row['n_tasks'])} |"
             )
+    lines += _gap_markdown(aggregate[aggregate["statistic"] == "gap_closed"], algos)
     return "\n".join(lines) + "\n"
+
+
+def _gap_markdown(gaps: pd.DataFrame, algos: Sequence[str]) -> list[str]:
+    """Per ceiling, a table of each label's `gap_closed` in every scope."""
+    lines: list[str] = []
+    scopes = list(dict.fromkeys(gaps["scope"]))
+    for ceiling, rows in gaps.groupby("versus", sort=False):
+        name = display_name(ceiling)
+        lines += [
+            "",
+            f"### Share of the gap from the best reference to the {name} closed",
+            "",
+            f"(score - best reference) / ({name} - best reference), each run's normalised "
+            f"score against the two means: 0 is the best reference, 1 the {name}, below 0 "
+            "below the best reference. The ends are held at their means, as the normalised "
+            "score holds its own; P(improvement) above carries the reference's spread.",
+            "",
+            "| Algorithm | " + " | ".join(scopes) + " |",
+            "|---|" + "---|" * len(scopes),
+        ]
+        by_key = rows.set_index(["algo", "scope"])
+        for algo in algos:
+            if algo in set(rows["algo"]):
+                cells = [
+                    _interval(by_key.loc[(algo, scope)]) if (algo, scope) in by_key.index else "-"
+                    for scope in scopes
+                ]
+                lines.append("| " + " | ".join([display_name(algo), *cells]) + " |")
+    return lines
