@@ -22,7 +22,7 @@ space  := $(subst ,, )
 TRIALS ?= 16
 
 .PHONY: install test lint format demo bench-env bench-scale bench-train bench-compile smoke reproduce report tune lock clean benchmarl \
-	results-search-hparams-paper ablate tune-all confirm results-long results-apf ablate-memory
+	results-search-hparams-paper ablate tune-all confirm results-long results-apf ablate-memory ablate-tuned
 
 install: $(STAMP)
 
@@ -157,6 +157,22 @@ ablate-memory: $(STAMP)
 	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE) algo.recurrent=false
 	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
 	    --out results/ablations/$(SCENARIO)-memory --algos $(MEMORY_ROWS) --focus podqn@$(MEMORY_BASE)
+
+# Does the variant's own study lift it? The linear-front-end variant with the values its
+# study on the scenario confirmed (TUNED_CHOICE: the `hparams` choice `benchmarks.confirm
+# --adopt` wrote for `podqn@front_end=linear`), same seeds and budget, beside the untuned
+# variant (MEMORY_BASE) and the anchors; P(tuned > X) and the share of the gap to the
+# oracle it closes, per UAV count, in results/ablations/<scenario>-tuned/. A scenario
+# without confirmed values would train the untuned variant again: refused.
+TUNED_CHOICE := front_end-linear
+TUNED_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) podqn@$(MEMORY_BASE) podqn@hparams=$(TUNED_CHOICE)
+ablate-tuned: $(STAMP)
+	$(if $(wildcard conf/hparams_by_scenario/$(TUNED_CHOICE)_$(SCENARIO)_podqn.yaml),,$(error usage: make ablate-tuned SCENARIO=<$(subst $(space),|,$(patsubst $(TUNED_CHOICE)_%_podqn.yaml,%,$(notdir $(wildcard conf/hparams_by_scenario/$(TUNED_CHOICE)_*_podqn.yaml))))> (the scenarios where hparams=$(TUNED_CHOICE) has confirmed values)))
+	$(ABLATION_TRAIN) algo=$(ABLATION_ANCHORS)
+	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE)
+	$(ABLATION_TRAIN) algo=podqn hparams=$(TUNED_CHOICE)
+	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
+	    --out results/ablations/$(SCENARIO)-tuned --algos $(TUNED_ROWS) --focus podqn@hparams=$(TUNED_CHOICE)
 
 # SPEC §9's longer budget (issue 23): is a learner still improving at the default's end,
 # and does 4x the frames (`budget=long`) change the ranking? PODQN, its best ablation

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pytest
 import torch
+import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from torch import nn
@@ -27,7 +28,7 @@ from benchmarks.report.paper_numbers import display_name
 from conf.checks import ConfigValueError
 from conf.run_identity import folder_variant
 from envs import UAVSearchEnv
-from tests.conftest import compose_config, dry_run_commands, make_dry_run
+from tests.conftest import CONF_DIR, compose_config, dry_run_commands, make_dry_run
 from tests.test_train_seeds import learners_with_one_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -272,6 +273,37 @@ def test_make_ablate_memory_drops_the_gru_from_the_linear_variant_and_reports_th
     # The label the report asks for is the folder the training writes.
     overrides = ["algo.front_end=linear", "algo.recurrent=False"]  # as the sweeper renders it
     assert f"podqn{folder_variant(overrides, 'algo')}" == pair[1]
+
+
+def test_make_ablate_tuned_trains_the_variant_with_its_confirmed_values_beside_the_untuned():
+    run = make_dry_run("ablate-tuned", "SCENARIO=unknown")
+    assert run.returncode == 0, run.stderr
+    commands = dry_run_commands(run)
+    train = [c for c in commands if "benchmarks.train" in c]
+    assert all("env=unknown" in c and "'seeds=[0,1,2,3,4]'" in c for c in train), train
+    variants = [c.split("algo=podqn", 1)[1].strip() for c in train if "algo=podqn " in c]
+    assert variants == ["algo.front_end=linear", "hparams=front_end-linear"]
+    (report,) = [c for c in commands if "benchmarks.report" in c]
+    assert "--out results/ablations/unknown-tuned" in report
+    assert report.endswith("--focus podqn@hparams=front_end-linear")
+    rows = report.split("--algos", 1)[1].split("--focus", 1)[0].split()
+    pair = ["podqn@algo.front_end=linear", "podqn@hparams=front_end-linear"]
+    assert rows == [*NON_LEARNERS, *pair]
+    assert f"podqn{folder_variant(['hparams=front_end-linear'], 'algo')}" == pair[1]
+    # The choice it trains has confirmed values on that scenario, and composes them.
+    algo = compose_config("algo=podqn", "hparams=front_end-linear", "env=unknown").algo
+    assert algo.front_end == "linear"
+    adopted = yaml.safe_load(
+        (CONF_DIR / "hparams_by_scenario" / "front_end-linear_unknown_podqn.yaml").read_text()
+    )
+    assert {key: getattr(algo, key) for key in adopted} == pytest.approx(adopted)
+
+
+def test_make_ablate_tuned_refuses_a_scenario_without_confirmed_values():
+    """On `search` the choice has no values of its own, so it would retrain the untuned
+    variant under another folder name."""
+    run = make_dry_run("ablate-tuned", "SCENARIO=search")
+    assert run.returncode == 2 and "usage: make ablate-tuned SCENARIO=<unknown>" in run.stderr
 
 
 def test_make_ablate_memory_without_a_known_scenario_stops_with_usage():
