@@ -179,7 +179,9 @@ ablate-tuned: $(STAMP)
 # variant (LONG_VARIANT, what `make ablate SCENARIO=unknown` found), QMIX, VDN and Dueling
 # DQN on `unknown` with 4 UAVs x 3 seeds, beside random, the references and the oracle at
 # the same budget (the report refuses mixed budgets), into results/grids/long/; report and
-# sample-efficiency curves in results/long/. Finished cells are skipped.
+# sample-efficiency curves in results/long/, with the `@hparams=search` rows of the long
+# learners only (another learner's adoption on `unknown` has no long cells to report).
+# Finished cells are skipped.
 LONG_LEARNERS ?= podqn,qmix,vdn,dueling_dqn
 LONG_VARIANT  ?= algo.front_end=linear
 LONG_TRAIN = $(PY) -m benchmarks.train -m env=unknown env.n_uavs=4 seed=0 'seeds=[0,1,2]' \
@@ -189,7 +191,7 @@ results-long: $(STAMP)
 	$(LONG_TRAIN) algo=podqn $(LONG_VARIANT)
 	$(PY) -m benchmarks.report results/grids/long --seeds 0 1 2 --scenarios unknown --n-uavs 4 \
 	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) podqn@$(LONG_VARIANT) \
-	    $(call SEARCH_VALUE_ROWS,unknown)
+	    $(filter $(addsuffix @hparams=search,$(subst $(comma),$(space),$(LONG_LEARNERS))),$(call SEARCH_VALUE_ROWS,unknown))
 
 # The paper's potential-field claim (§4.6, Eq. 23: the field keeps UAVs apart): PODQN,
 # random and the references on `search` with the field off (`env.apf=false`, which lands

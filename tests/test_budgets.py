@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
-from tests.conftest import compose_config
+from pathlib import Path
+
+from tests.conftest import compose_config, dry_run_commands, make_dry_run
+
+ROOT = Path(__file__).resolve().parents[1]
 
 
 def test_long_is_four_default_runs_with_the_same_schedule():
@@ -22,3 +26,18 @@ def test_long_is_four_default_runs_with_the_same_schedule():
     assert long.total_frames % batch_frames == 0 and long.eval_every % batch_frames == 0
     for per_batch in ("num_envs", "eval_episodes", "learning_starts"):
         assert getattr(long, per_batch) == getattr(default, per_batch), per_batch
+
+
+def test_make_results_long_reports_only_rows_with_long_cells():
+    """Each variant row the long report asks for has committed cells at that budget: the
+    report refuses a variant label without runs, and `make results-long` once asked for
+    every `@hparams=search` row of `unknown`, Double DQN's and DQN's included, which never
+    ran the long budget (only the long learners' own adoptions are rows there)."""
+    run = make_dry_run("results-long")
+    assert run.returncode == 0, run.stderr
+    (report,) = [c for c in dry_run_commands(run) if "benchmarks.report" in c]
+    rows = report.split("--algos", 1)[1].split()
+    assert "dueling_dqn@hparams=search" in rows  # adopted on unknown, a long learner
+    for row in (r for r in rows if "@" in r):
+        cells = ROOT / "results" / "grids" / "long" / "unknown" / row / "n4"
+        assert list(cells.glob("seed*/summary.json")), f"{row}: no long cells under {cells}"
