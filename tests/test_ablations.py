@@ -8,6 +8,7 @@ parameter order, same random draws, so every committed PODQN result stands.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import NamedTuple
 
 import pytest
 import torch
@@ -256,41 +257,52 @@ def test_make_results_apf_trains_without_the_field_and_reports_both_scenarios():
     assert sorted(report.split("--algos", 1)[1].split()) == sorted([*NON_LEARNERS, "podqn"])
 
 
-def test_make_ablate_memory_drops_the_gru_from_the_linear_variant_and_reports_the_pair():
-    run = make_dry_run("ablate-memory", "SCENARIO=unknown")
+class PairGrid(NamedTuple):
+    command: str  # the second row's overrides in the make recipe
+    rendered: list[str]  # the same, as the sweeper renders them into its folder name
+    label: str  # its row and folder
+    focus: str  # the report's focus
+
+
+PAIR_GRIDS = {
+    "ablate-memory": PairGrid(
+        "algo.front_end=linear algo.recurrent=false",
+        ["algo.front_end=linear", "algo.recurrent=False"],
+        "podqn@algo.front_end=linear,algo.recurrent=false",
+        "podqn@algo.front_end=linear",
+    ),
+    "ablate-tuned": PairGrid(
+        "hparams=front_end-linear",
+        ["hparams=front_end-linear"],
+        "podqn@hparams=front_end-linear",
+        "podqn@hparams=front_end-linear",
+    ),
+}
+
+
+@pytest.mark.parametrize("target", sorted(PAIR_GRIDS))
+def test_make_pair_grids_train_the_linear_variant_and_a_second_row_and_report_both(target):
+    """ablate-memory drops the GRU from the linear-front-end variant, ablate-tuned gives
+    it its confirmed values: each trains the untuned variant and the second row on seeds
+    0-4 and reports the pair."""
+    grid = PAIR_GRIDS[target]
+    run = make_dry_run(target, "SCENARIO=unknown")
     assert run.returncode == 0, run.stderr
     commands = dry_run_commands(run)
     train = [c for c in commands if "benchmarks.train" in c]
     assert all("env=unknown" in c and "'seeds=[0,1,2,3,4]'" in c for c in train), train
     variants = [c.split("algo=podqn", 1)[1].strip() for c in train if "algo=podqn " in c]
-    assert variants == ["algo.front_end=linear", "algo.front_end=linear algo.recurrent=false"]
+    assert variants == ["algo.front_end=linear", grid.command]
     (report,) = [c for c in commands if "benchmarks.report" in c]
-    assert "--out results/ablations/unknown-memory" in report
-    assert report.endswith("--focus podqn@algo.front_end=linear")
+    assert f"--out results/ablations/unknown-{target.removeprefix('ablate-')}" in report
+    assert report.endswith(f"--focus {grid.focus}")
     rows = report.split("--algos", 1)[1].split("--focus", 1)[0].split()
-    pair = ["podqn@algo.front_end=linear", "podqn@algo.front_end=linear,algo.recurrent=false"]
-    assert rows == [*NON_LEARNERS, *pair]
+    assert rows == [*NON_LEARNERS, "podqn@algo.front_end=linear", grid.label]
     # The label the report asks for is the folder the training writes.
-    overrides = ["algo.front_end=linear", "algo.recurrent=False"]  # as the sweeper renders it
-    assert f"podqn{folder_variant(overrides, 'algo')}" == pair[1]
+    assert f"podqn{folder_variant(grid.rendered, 'algo')}" == grid.label
 
 
-def test_make_ablate_tuned_trains_the_variant_with_its_confirmed_values_beside_the_untuned():
-    run = make_dry_run("ablate-tuned", "SCENARIO=unknown")
-    assert run.returncode == 0, run.stderr
-    commands = dry_run_commands(run)
-    train = [c for c in commands if "benchmarks.train" in c]
-    assert all("env=unknown" in c and "'seeds=[0,1,2,3,4]'" in c for c in train), train
-    variants = [c.split("algo=podqn", 1)[1].strip() for c in train if "algo=podqn " in c]
-    assert variants == ["algo.front_end=linear", "hparams=front_end-linear"]
-    (report,) = [c for c in commands if "benchmarks.report" in c]
-    assert "--out results/ablations/unknown-tuned" in report
-    assert report.endswith("--focus podqn@hparams=front_end-linear")
-    rows = report.split("--algos", 1)[1].split("--focus", 1)[0].split()
-    pair = ["podqn@algo.front_end=linear", "podqn@hparams=front_end-linear"]
-    assert rows == [*NON_LEARNERS, *pair]
-    assert f"podqn{folder_variant(['hparams=front_end-linear'], 'algo')}" == pair[1]
-    # The choice it trains has confirmed values on that scenario, and composes them.
+def test_the_tuned_choice_composes_the_variant_with_its_confirmed_values():
     algo = compose_config("algo=podqn", "hparams=front_end-linear", "env=unknown").algo
     assert algo.front_end == "linear"
     adopted = yaml.safe_load(
