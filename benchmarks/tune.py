@@ -25,7 +25,9 @@ The export holds a copy of the study's sqlite file too, and that copy is what a 
 clone continues: with no study under `<out>`, the exported one is copied there first.
 `--snapshot` exports an unfinished (even a running) study's file and trials CSV without
 running anything, so a study that outlasts a session can be committed and resumed; its
-best values are written only once the study has its `--trials`.
+best values are written only once the study has its `--trials`. A trial that a dead sweep
+left RUNNING is retried first with its parameters, resuming its run folders'
+checkpoints (`benchmarks/tune_requeue.py`); one `tune` of a study runs at a time.
 
 The study is named after the learner and its fixed `algo.*` overrides, so a variant is a
 study of its own: `python -m benchmarks.tune podqn --scenario unknown algo.front_end=linear`
@@ -46,6 +48,7 @@ import yaml
 
 from algos.registry import LEARNERS
 from algos.training.run_folder import atomic_write_text
+from benchmarks.tune_requeue import interrupted, requeue_interrupted, study_lock
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = tuple(sorted(path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")))
@@ -78,9 +81,10 @@ def load_study(out: Path, name: str) -> optuna.Study | None:
 
 
 def finished(study: optuna.Study) -> int:
-    """The study's trials that completed or failed (a RUNNING one left by a dead process
-    is not counted: a resumed study runs another in its place)."""
-    return sum(trial.state in DONE_STATES for trial in study.trials)
+    """The study's trials that completed or failed; a RUNNING one, and one a dead sweep
+    left that was retried (`benchmarks.tune_requeue`), are not counted."""
+    retried = interrupted(study)
+    return sum(t.state in DONE_STATES and t.number not in retried for t in study.trials)
 
 
 def finished_trials(out: Path, name: str) -> int:
@@ -171,14 +175,18 @@ def run_study(
     if remaining <= 0:
         print(f"[tune] {scenario}/{name}: {trials} trials already finished")
         return 0
-    out.mkdir(parents=True, exist_ok=True)
-    _record(out, name, space, trials)
-    command = [
-        sys.executable, "-m", "benchmarks.train", "--config-name", "tune", "-m",
-        *sweep_overrides(algo, scenario, space, out, name, remaining, jobs, done), *overrides,
-    ]  # fmt: skip
-    print(f"[tune] {scenario}/{name}: {remaining} of {trials} trials to run ({space} space)")
-    return subprocess.run(command, cwd=ROOT, check=False).returncode
+    with study_lock(out, name):
+        _record(out, name, space, trials)
+        retried = requeue_interrupted(load_study(out, name))
+        if retried:
+            print(f"[tune] {scenario}/{name}: retrying interrupted trial(s) {retried} first")
+        command = [
+            sys.executable, "-m", "benchmarks.train", "--config-name", "tune", "-m",
+            *sweep_overrides(algo, scenario, space, out, name, remaining, jobs, done),
+            *overrides,
+        ]  # fmt: skip
+        print(f"[tune] {scenario}/{name}: {remaining} of {trials} trials to run ({space} space)")
+        return subprocess.run(command, cwd=ROOT, check=False).returncode
 
 
 def _describe(distribution: optuna.distributions.BaseDistribution) -> dict:
@@ -205,6 +213,8 @@ def snapshot(name: str, scenario: str, out: Path, export_dir: Path) -> optuna.St
         raise SystemExit(f"[tune] {scenario}/{name}: no study under {out}")
     copy_study(out / f"{name}.db", export_dir / f"{name}.db")
     frame = study.trials_dataframe()
+    if "number" in frame:  # (a study with no trial yet has no columns)
+        frame["interrupted"] = frame["number"].isin(interrupted(study))  # retried: no trial
     atomic_write_text(export_dir / f"{name}_trials.csv", frame.to_csv(index=False))
     return study
 
@@ -216,10 +226,13 @@ def export(name: str, scenario: str, out: Path, export_dir: Path) -> dict:
     if not complete:
         raise SystemExit(f"[tune] {scenario}/{name}: no completed trial to export")
     best = study.best_trial
+    retried = interrupted(study)  # their end is when the retry began: no trial time
     seconds = sum(
         (t.datetime_complete - t.datetime_start).total_seconds()
         for t in study.trials
-        if t.datetime_complete is not None and t.datetime_start is not None
+        if t.datetime_complete is not None
+        and t.datetime_start is not None
+        and t.number not in retried
     )
     document = {
         "algo": name.split("@", 1)[0],
@@ -231,7 +244,9 @@ def export(name: str, scenario: str, out: Path, export_dir: Path) -> dict:
         "best_trial": best.number,
         "trials_planned": study.user_attrs.get("trials_planned"),
         "trials_complete": len(complete),
-        "trials_failed": sum(t.state == optuna.trial.TrialState.FAIL for t in study.trials),
+        "trials_failed": sum(t.state == optuna.trial.TrialState.FAIL for t in study.trials)
+        - len(retried),
+        "trials_interrupted": len(retried),
         "trial_seconds_total": round(seconds, 1),
         "values": {k.removeprefix("algo."): v for k, v in sorted(best.params.items())},
         "distributions": _space_of(study),

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import warnings
+
 import optuna
 import pandas as pd
 import pytest
@@ -9,6 +11,7 @@ import yaml
 
 from algos.registry import ALGORITHMS, LEARNERS
 from benchmarks import tune
+from benchmarks import tune_requeue as requeue
 from tests.conftest import compose_config, scenario_without_adopted_values
 
 SCRATCH = scenario_without_adopted_values()
@@ -183,6 +186,64 @@ def test_a_study_resumes_to_its_trial_count_exports_and_adopts(tmp_path):
         f"hydra.searchpath=[file://{tmp_path / 'conf'}]", "algo=dqn", f"env={SCRATCH}"
     ).algo
     assert {key: getattr(algo, key) for key in best["values"]} == best["values"]
+
+
+@pytest.mark.xdist_group("sweep")
+def test_a_trial_a_dead_sweep_left_running_is_retried_with_its_values(tmp_path):
+    """The session ended mid-trial: the trial stays RUNNING in the study file. The next
+    `tune` marks it interrupted (not a trial: not counted, not in the cost) and runs its
+    values first, in the run folders the dead trial trained in."""
+    out, export = tmp_path / "tuning", tmp_path / "export"
+    arguments = ["dqn", "--jobs", "1", "--out", str(out), "--export", str(export)]
+    arguments += ["--scenario", SCRATCH, "--space", "narrow", "budget=smoke"]
+    arguments += ["budget.total_frames=800"]
+    assert tune.main([*arguments, "--trials", "1"]) == 0
+    study = tune.load_study(out / SCRATCH, "dqn")
+    # What a killed sweep leaves: a RUNNING trial of values the space can draw (trial 0's,
+    # another lr; the conditional target-update parameters must match the sweeper's).
+    first = study.trials[0]
+    lr = first.distributions["algo.lr"]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        study.enqueue_trial({**first.params, "algo.lr": (lr.low * lr.high) ** 0.5})
+    dead = study.ask(first.distributions)
+    assert dead.params["algo.lr"] != first.params["algo.lr"]
+    assert tune.finished(study) == 1
+    assert tune.main([*arguments, "--trials", "2"]) == 0
+    study = tune.load_study(out / SCRATCH, "dqn")
+    states = [t.state.name for t in study.trials]
+    assert states == ["COMPLETE", "FAIL", "COMPLETE"]
+    assert requeue.interrupted(study) == {dead.number} and tune.finished(study) == 2
+    assert study.trials[2].params == dead.params
+    trials = pd.read_csv(export / SCRATCH / "dqn_trials.csv")
+    assert trials["interrupted"].tolist() == [False, True, False]
+    best = yaml.safe_load((export / SCRATCH / "dqn_best.yaml").read_text())
+    assert (best["trials_complete"], best["trials_failed"], best["trials_interrupted"]) == (2, 0, 1)
+    assert tune.main([*arguments, "--trials", "2"]) == 0  # nothing left, nothing requeued
+    assert len(tune.load_study(out / SCRATCH, "dqn").trials) == 3
+
+
+def test_requeue_marks_running_trials_interrupted_and_enqueues_their_values(tmp_path):
+    study = _dummy_study(tmp_path, "dqn", [9.0])
+    space = {"algo.lr": optuna.distributions.LogUniformDistribution(1e-4, 5e-3)}
+    dead = study.ask(space)
+    assert requeue.requeue_interrupted(study) == [dead.number]
+    assert study.trials[dead.number].state == optuna.trial.TrialState.FAIL
+    assert study.trials[-1].state == optuna.trial.TrialState.WAITING
+    assert tune.finished(study) == 1 and requeue.requeue_interrupted(study) == []
+    retry = study.ask()
+    assert retry.suggest_float("algo.lr", 1e-4, 5e-3, log=True) == dead.params["algo.lr"]
+
+
+def test_a_second_tune_of_a_running_study_is_refused(tmp_path):
+    """Its requeue would take the first sweep's live trial for a dead one."""
+    out = tmp_path / "runs" / "unknown"
+    _dummy_study(out, "dqn", [9.0])
+    with requeue.study_lock(out, "dqn"), pytest.raises(SystemExit, match="another benchmarks"):
+        tune.main(
+            ["dqn", "--scenario", "unknown", "--out", str(tmp_path / "runs"), "--trials", "3"]
+        )
+    assert tune.finished_trials(out, "dqn") == 1
 
 
 def test_adopt_refuses_an_unconfirmed_variant_and_search():
