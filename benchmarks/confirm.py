@@ -94,6 +94,18 @@ def recorded_values(run: Path, keys) -> dict:
     return {key: algo[key] for key in sorted(keys) if key in algo}
 
 
+def recorded_protocol(run: Path) -> dict:
+    """What the candidates trained for (budget, frames, epsilon's floor, UAVs): the verdict
+    holds for that horizon only, and the reporting grids train longer and at more counts
+    (a winner at the `tune` budget's 40,000 frames may not be one at 80,000)."""
+    config = RunFolder(run).recorded_config("Delete the folder to retrain it.")
+    budget = config["budget"]
+    return {
+        "budget": budget["name"], "total_frames": budget["total_frames"],
+        "eps_anneal_frames": budget["eps_anneal_frames"], "n_uavs": config["env"]["n_uavs"],
+    }  # fmt: skip
+
+
 def confirm(
     algo: str, scenario: str, top: int, out: Path, export_dir: Path, overrides: Sequence[str]
 ) -> dict:
@@ -128,6 +140,7 @@ def confirm(
     document = {
         "algo": algo, "study": name, "scenario": scenario, "seeds": list(CONFIRM_SEEDS),
         "rule": "highest mean over the confirmation seeds; the incumbent wins ties",
+        "protocol": recorded_protocol(runs_of[INCUMBENT][CONFIRM_SEEDS[0]]),
         "winner": winner["label"], "adopt": winner["label"] != INCUMBENT,
         "candidates": rows,
     }  # fmt: skip

@@ -67,6 +67,10 @@ def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_pa
     assert document["candidates"][0]["values"] == {
         "lr": compose_config("algo=dqn", f"env={SCRATCH}").algo.lr
     }
+    assert document["protocol"] == {
+        "budget": "smoke", "total_frames": 800, "n_uavs": 3,
+        "eps_anneal_frames": compose_config("budget=smoke").budget.eps_anneal_frames,
+    }  # fmt: skip
     table = pd.read_csv(export / SCRATCH / "dqn_confirm.csv")
     assert sorted(table["seed"].unique()) == list(confirm.CONFIRM_SEEDS)
     assert table.groupby("candidate").size().to_dict() == {"incumbent": 3, "trial1": 3}
