@@ -88,17 +88,16 @@ def finished_runs(out_dir: Path) -> dict[int, Path]:
     return found
 
 
-def recorded_values(run: Path, keys) -> dict:
-    """The `algo.*` values a run recorded for `keys` (the incumbent's, for the verdict)."""
-    algo = RunFolder(run).recorded_config("Delete the folder to retrain it.")["algo"]
-    return {key: algo[key] for key in sorted(keys) if key in algo}
+def recorded_values(config: dict, keys) -> dict:
+    """The `algo.*` values a run's config recorded for `keys` (the incumbent's, for the
+    verdict)."""
+    return {key: config["algo"][key] for key in sorted(keys) if key in config["algo"]}
 
 
-def recorded_protocol(run: Path) -> dict:
+def recorded_protocol(config: dict) -> dict:
     """What the candidates trained for (budget, frames, epsilon's floor, UAVs): the verdict
     holds for that horizon only, and the reporting grids train longer and at more counts
     (a winner at the `tune` budget's 40,000 frames may not be one at 80,000)."""
-    config = RunFolder(run).recorded_config("Delete the folder to retrain it.")
     budget = config["budget"]
     return {
         "budget": budget["name"], "total_frames": budget["total_frames"],
@@ -134,13 +133,15 @@ def confirm(
         row["confirm_mean"] = statistics.fmean(row["confirm_scores"].values())
         runs_of[row["label"]] = runs
     # The incumbent ran without overrides: the verdict shows what it ran with.
+    incumbent = RunFolder(runs_of[INCUMBENT][CONFIRM_SEEDS[0]])
+    config = incumbent.recorded_config("Delete the folder to retrain it.")
     searched = set().union(*(row["values"] for row in rows))
-    rows[0]["values"] = recorded_values(runs_of[INCUMBENT][CONFIRM_SEEDS[0]], searched)
+    rows[0]["values"] = recorded_values(config, searched)
     winner = max(rows, key=lambda row: (row["confirm_mean"], row["label"] == INCUMBENT))
     document = {
         "algo": algo, "study": name, "scenario": scenario, "seeds": list(CONFIRM_SEEDS),
         "rule": "highest mean over the confirmation seeds; the incumbent wins ties",
-        "protocol": recorded_protocol(runs_of[INCUMBENT][CONFIRM_SEEDS[0]]),
+        "protocol": recorded_protocol(config),
         "winner": winner["label"], "adopt": winner["label"] != INCUMBENT,
         "candidates": rows,
     }  # fmt: skip

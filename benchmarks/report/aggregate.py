@@ -93,9 +93,11 @@ def _aggregate_rows(scores, scope: str, algos: Sequence[str], reps: int) -> list
 
 def _improvement_rows(scores, scope: str, algos: Sequence[str], focus: str, reps: int):
     """P(focus > other) over the tasks of the scope both ran."""
+    if focus not in scores:
+        return []
     rows = []
     for other in algos:
-        if focus not in scores or other == focus or other not in scores:
+        if other == focus or other not in scores:
             continue
         shared = sorted(set(scope_tasks(list(scores[focus]), scope)) & set(scores[other]))
         if not shared:
