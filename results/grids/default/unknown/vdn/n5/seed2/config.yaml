@@ -27,18 +27,29 @@ env:
   r_move: 1.0
   r_out: 10.0
   r_col: 10.0
+  detect_prob: 1.0
+  detect_falloff: 0.0
+  false_alarm_prob: 0.0
+  comm_range: null
+  comm_delay: 0
+  wind_speed: 0.0
+  wind_direction: null
+  wind_gust: 0.0
+  obstacles_file: ''
+  a_obs: 5.0
+  r_obs: 10.0
 algo:
   name: vdn
-  lr: 0.002596496032203409
+  lr: 0.004669431514792769
   gamma: 0.95
   grad_clip: 10.0
   batch_episodes: 4
   buffer_episodes: 3000
   eps_init: 1.0
   eps_min: 0.05
-  target_update: soft
+  target_update: hard
   tau: 0.040667647191329634
-  hard_update_interval: 200
+  hard_update_interval: 50
   loss_function: l2
   reward_scale: 0.01
   updates_per_episode: 8.0
@@ -52,6 +63,7 @@ budget:
   eps_anneal_frames: 40000
   learning_starts: 1600
   checkpoint_every: 20000
+  absolute_episodes: 200
 logger:
   name: csv
   project: uav-search-bench
@@ -62,4 +74,7 @@ out_dir: results/grids
 threads: 1
 progress: false
 overwrite: false
+compile_env: false
+compile_update: false
+stack_update: auto
 seeds: []
