@@ -95,17 +95,22 @@ def test_seeds_updated_one_after_another_train_as_the_vmapped_stack(algo, tmp_pa
         assert summaries[0]["fingerprint"] == summaries[1]["fingerprint"]
 
 
-@pytest.mark.parametrize("algo, chosen", [("dqn", "loop"), ("podqn", "vmap")])
-def test_auto_takes_loop_only_where_it_is_bitwise_vmap(algo, chosen, tmp_path, monkeypatch):
+@pytest.mark.parametrize(
+    "algo, loop_cost, chosen", [("dqn", 1.0, "loop"), ("dqn", 1.8, "vmap"), ("podqn", 1.0, "vmap")]
+)
+def test_auto_takes_loop_only_where_it_is_bitwise_vmap_and_clearly_faster(
+    algo, loop_cost, chosen, tmp_path, monkeypatch
+):
     """stack_update=auto runs the first update both ways and keeps loop only where it gives
-    bitwise vmap's losses and gradients and is faster. On a clock where loop always costs
-    half as much, DQN (bitwise equal) takes loop and PODQN (last bits differ) stays vmap;
-    either way the whole run is vmap's, bit for bit, apart from wall times."""
+    bitwise vmap's losses and gradients and is clearly faster (`LOOP_MARGIN`). On a clock
+    where loop costs half of vmap's 2.0, DQN (bitwise equal) takes loop and PODQN (last
+    bits differ) stays vmap; at 1.8 (a near tie) DQN stays vmap too. Either way the whole
+    run is vmap's, bit for bit, apart from wall times."""
     clock = [0.0]
     losses = stacked_module.StackedUpdate.losses
 
     def timed_losses(self, batch):
-        clock[0] += 2.0 if self.vmap else 1.0
+        clock[0] += 2.0 if self.vmap else loop_cost
         return losses(self, batch)
 
     monkeypatch.setattr(stacked_module.StackedUpdate, "losses", timed_losses)

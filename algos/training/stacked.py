@@ -48,6 +48,11 @@ from conf.schema import STACK_UPDATES
 
 CHOICE_ROUNDS = 3
 """`auto`'s timed calls of each way (after one that warms up and checks identity)."""
+LOOP_MARGIN = 0.8
+"""`auto` keeps `loop` only if its median time is at most this share of `vmap`'s. A few
+calls at the first update, on a loaded machine, cannot tell a near tie: VDN on `unknown`
+with 4 UAVs and 5 seeds timed 115.8 (loop) against 116.9 ms (vmap) there, then ran 46-58
+updates/s in `loop` against 85-98 in `vmap` over whole batches."""
 
 GROUPS = (  # (stacked group, the parameter holder's online params, its target params)
     ("value", "value_network_params", "target_value_network_params"),
@@ -206,7 +211,8 @@ class StackedUpdate:
 
     def _choose(self, batch: Batch) -> None:
         """`auto`: run the first batch's losses and gradients both ways (nothing applied);
-        keep `loop` where its numbers are bitwise vmap's and its median time lower."""
+        keep `loop` where its numbers are bitwise vmap's and its median time clearly lower
+        (`LOOP_MARGIN`)."""
         timed: dict[str, list[float]] = {"vmap": [], "loop": []}
         for round_index in range(1 + CHOICE_ROUNDS):  # round 0 warms up and checks identity
             outputs = {}
@@ -224,7 +230,7 @@ class StackedUpdate:
                 if not identical:
                     break
         median_ms = {mode: 1e3 * statistics.median(t[1:] or t) for mode, t in timed.items()}
-        self.vmap = not (identical and median_ms["loop"] < median_ms["vmap"])
+        self.vmap = not (identical and median_ms["loop"] <= LOOP_MARGIN * median_ms["vmap"])
         self.choose = False
         loop = f"loop {median_ms['loop']:.1f} ms" if identical else "loop not bitwise vmap's"
         print(f"[stack_update=auto] {self.mode}: vmap {median_ms['vmap']:.1f} ms, {loop}"
