@@ -129,7 +129,8 @@ class TrainConfig:
     stack_update: str = "auto"
     """How seeds side by side share one update: vmap (one vmapped call) | loop (each seed's
     loss in turn, one backward; the same maths, floats may differ in the last bits) | auto
-    (loop where the first update shows it bitwise equal to vmap and faster, else vmap)."""
+    (loop where the first update shows it bitwise equal to vmap and taking at most 0.8 of its
+    time, algos.training.stacked.LOOP_MARGIN; else vmap)."""
     seeds: list[int] = field(default_factory=list)
     """Train these seeds side by side in this job (one update, see stack_update), each in its own
     seed<s> folder beside the job's, as single runs would write them; empty: just `seed`."""
