@@ -87,7 +87,7 @@ reproduce: $(STAMP)
 # and that scenario's report in results/<scenario>/.
 GRID_SEEDS_search  := 0,1,2,3,4
 GRID_SEEDS_paper   := 0,1,2,3,4
-GRID_SEEDS_unknown := 0,1,2
+GRID_SEEDS_unknown := 0,1,2,3,4
 GRID_SEEDS_large   := 0,1,2
 # SPEC §8.5's realism grids (issue 24): every registry entry x 3/4/5 UAVs x 3 seeds.
 GRID_SEEDS_comms   := 0,1,2
