@@ -87,9 +87,11 @@ def test_train_installs_its_handlers_only_while_it_runs(recorders, tmp_path, mon
 
 def test_preempted_run_in_process_resumes_to_the_uninterrupted_result(tmp_path, monkeypatch):
     """The signal lands mid-run (frame 1200: no periodic checkpoint there); the run saves
-    at that batch boundary, stops, and the rerun ends exactly where the reference does."""
+    at that batch boundary, stops, and the rerun ends exactly where the reference does.
+    Two updates per episode, not PODQN's 8: any count resumes alike, in a third the time."""
     overrides = ["algo=podqn", "budget=smoke", "budget.total_frames=2400",
-                 "budget.eval_every=400", "budget.checkpoint_every=800"]  # fmt: skip
+                 "budget.eval_every=400", "budget.checkpoint_every=800",
+                 "algo.updates_per_episode=2"]  # fmt: skip
     reference = trainer.train(compose_config(*overrides), tmp_path / "reference")
     before = signal.getsignal(signal.SIGUSR2)
     real_evaluate = cell_module.evaluate

@@ -91,8 +91,11 @@ def test_seeded_runs_reproduce_exactly(tmp_path):
 
 @pytest.mark.parametrize("algo", ["podqn", "dqn"])
 def test_interrupted_run_resumes_to_the_uninterrupted_result(algo, tmp_path, monkeypatch):
+    # 2 updates per episode instead of PODQN's 8: what resumes (buffer, optimiser, target
+    # network, RNG streams) is the same at any count, and the test is a third as long.
     overrides = [f"algo={algo}", "budget=smoke", "budget.total_frames=3200",
-                 "budget.eval_every=800", "budget.checkpoint_every=800"]  # fmt: skip
+                 "budget.eval_every=800", "budget.checkpoint_every=800",
+                 "algo.updates_per_episode=2"]  # fmt: skip
     reference = trainer.train(compose_config(*overrides), tmp_path / "reference")
 
     real_evaluate = cell_module.evaluate
