@@ -1,7 +1,7 @@
 """Confirm a finished study on fresh seeds before its values become defaults (SPEC §9).
 
     python -m benchmarks.confirm dueling_dqn --scenario unknown [--top 3] [--adopt]
-                                 [--out runs/tuning] [--export results/tuning]
+                                 [--committed] [--out runs/tuning] [--export results/tuning]
                                  [hydra overrides ...]
 
 A study's best trial overstates itself: it is the maximum of 24 noisy two-seed scores
@@ -24,6 +24,13 @@ learner's committed cells trained with the old values to their `hparams=search` 
 a variant study's winner becomes the variant's own `hparams` choice instead
 (`benchmarks.tune.adopt_variant`: `hparams=front_end-linear` for `podqn@front_end=linear`),
 and the learner's defaults and cells stay as they are.
+
+The verdict's `adopt` is the rule's decision, its `adopted` whether it is applied. They can
+differ for a while: adopting a learner's values makes its committed cells on the scenario
+the `hparams=search` row, so the adoption lands with the retrained cells, which take hours,
+while the verdict can land at once. `--committed --adopt` then applies the exported verdict
+without the candidates' run folders (a fresh clone has none), and the tests hold every
+committed scenario's defaults to the verdicts marked `adopted`.
 """
 
 from __future__ import annotations
@@ -138,11 +145,16 @@ def confirm(
     searched = set().union(*(row["values"] for row in rows))
     rows[0]["values"] = recorded_values(config, searched)
     winner = max(rows, key=lambda row: (row["confirm_mean"], row["label"] == INCUMBENT))
+    earlier = verdict_path(export_dir, name)
+    earlier = yaml.safe_load(earlier.read_text()) if earlier.is_file() else {}
     document = {
         "algo": algo, "study": name, "scenario": scenario, "seeds": list(CONFIRM_SEEDS),
         "rule": "highest mean over the confirmation seeds; the incumbent wins ties",
         "protocol": recorded_protocol(config),
         "winner": winner["label"], "adopt": winner["label"] != INCUMBENT,
+        # Whether the winner's values are the defaults now (`--adopt` sets it): a verdict
+        # can land before its adoption, which needs the scenario's grid cells retrained.
+        "adopted": bool(earlier.get("adopted")) and earlier.get("winner") == winner["label"],
         "candidates": rows,
     }  # fmt: skip
     table = pd.DataFrame(
@@ -159,9 +171,26 @@ def confirm(
         ]
     )
     atomic_write_text(export_dir / f"{name}_confirm.csv", table.to_csv(index=False))
-    text = yaml.safe_dump(document, sort_keys=False)
-    atomic_write_text(export_dir / f"{name}_confirm.yaml", text)
+    write_verdict(document, export_dir)
     return document
+
+
+def verdict_path(export_dir: Path, name: str) -> Path:
+    return export_dir / f"{name}_confirm.yaml"
+
+
+def write_verdict(document: dict, export_dir: Path) -> None:
+    text = yaml.safe_dump(document, sort_keys=False)
+    atomic_write_text(verdict_path(export_dir, document["study"]), text)
+
+
+def committed_verdict(export_dir: Path, name: str) -> dict:
+    """The verdict an earlier confirmation wrote (`--committed`), so that adopting it
+    needs none of the candidates' run folders (a fresh clone has only the export)."""
+    path = verdict_path(export_dir, name)
+    if not path.is_file():
+        raise SystemExit(f"[confirm] no confirmation at {path}: run without --committed")
+    return yaml.safe_load(path.read_text())
 
 
 def adopt_confirmed(document: dict, defaults_dir: Path = tune.DEFAULTS_DIR) -> Path | None:
@@ -177,6 +206,20 @@ def adopt_confirmed(document: dict, defaults_dir: Path = tune.DEFAULTS_DIR) -> P
     return tune.adopt(best, defaults_dir)
 
 
+def apply_verdict(
+    document: dict, export_dir: Path, defaults_dir: Path = tune.DEFAULTS_DIR,
+    grids: Path = tune.ROOT / "results" / "grids",
+) -> Path | None:  # fmt: skip
+    """`--adopt`: write the winner as the default (a learner's committed cells on the
+    scenario move to their `hparams=search` folders), then record it in the verdict."""
+    written = adopt_confirmed(document, defaults_dir)
+    if written is not None and document["study"] == document["algo"]:
+        rehome(grids, document["scenario"], document["algo"])
+    document["adopted"] = written is not None
+    write_verdict(document, export_dir)
+    return written
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.confirm", description=__doc__)
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
@@ -187,6 +230,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument("--export", type=Path, default=Path("results/tuning"))
     parser.add_argument("--adopt", action="store_true", help="write the winner as the default")
     parser.add_argument(
+        "--committed", action="store_true",
+        help="train nothing: read the exported verdict (e.g. to --adopt it on a fresh clone)",
+    )  # fmt: skip
+    parser.add_argument(
         "overrides", nargs="*", help="the study's fixed overrides, e.g. budget=smoke"
     )
     args = parser.parse_intermixed_args(argv)
@@ -194,15 +241,22 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.error("--top must be >= 1")
     out = args.out.resolve() / args.scenario
     export_dir = args.export / args.scenario
-    tune.restore_committed(out, tune.study_name(args.algo, args.overrides), export_dir)
-    document = confirm(args.algo, args.scenario, args.top, out, export_dir, args.overrides)
+    name = tune.study_name(args.algo, args.overrides)
+    if args.committed:
+        document = committed_verdict(export_dir, name)
+    else:
+        tune.restore_committed(out, name, export_dir)
+        document = confirm(args.algo, args.scenario, args.top, out, export_dir, args.overrides)
     for row in document["candidates"]:
         shown = " / ".join(f"{score:.2f}" for score in row["confirm_scores"].values())
         study = "" if row["study_value"] is None else f" (study {row['study_value']:.2f})"
         print(f"[confirm] {row['label']:>10}{study}: {row['confirm_mean']:.2f} ({shown})")
     print(f"[confirm] winner: {document['winner']}")
+    if not args.adopt and document["adopt"] and not document.get("adopted"):
+        print(f"[confirm] not adopted yet: --adopt (with --committed: no retraining) makes it "
+              f"the default; then retrain {args.algo}'s cells on {args.scenario}")  # fmt: skip
     if args.adopt:
-        written = adopt_confirmed(document)
+        written = apply_verdict(document, export_dir)
         if written is None:
             print(f"[confirm] {args.algo} keeps its defaults on {args.scenario}")
         elif document["study"] != args.algo:  # the learner's own defaults are unchanged
@@ -211,7 +265,6 @@ def main(argv: Sequence[str] | None = None) -> int:
                   f"algo={args.algo} hparams={choice} env={args.scenario}")  # fmt: skip
         else:
             print(f"[confirm] adopted: {written.relative_to(tune.ROOT)}")
-            rehome(tune.ROOT / "results" / "grids", args.scenario, args.algo)
     return 0
 
 

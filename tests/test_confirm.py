@@ -80,6 +80,7 @@ def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_pa
         assert set(row["confirm_scores"]) == set(confirm.CONFIRM_SEEDS)
     winner = "trial1" if means["trial1"] > means["incumbent"] else "incumbent"
     assert (document["winner"], document["adopt"]) == (winner, winner == "trial1")
+    assert document["adopted"] is False  # without --adopt the verdict lands unapplied
     # Each candidate trained its own folder with its own values; the trial's lr is the study's.
     trial_runs = list((runs / SCRATCH / "confirm" / "dqn" / "trial1").glob("**/seed201"))
     assert len(trial_runs) == 1
@@ -90,6 +91,21 @@ def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_pa
     before = summary.stat().st_mtime_ns
     assert confirm.main([*argv, "--export", str(export), *SMOKE]) == 0
     assert summary.stat().st_mtime_ns == before
+    # --committed reads the exported verdict and trains nothing, even without run folders.
+    assert confirm.main(["dqn", "--scenario", SCRATCH, "--committed", "--out",
+                         str(tmp_path / "elsewhere"), "--export", str(export), *SMOKE]) == 0  # fmt: skip
+    assert not (tmp_path / "elsewhere").exists()
+    with pytest.raises(SystemExit, match="no confirmation"):
+        confirm.main([*argv, "--committed", "--export", str(tmp_path / "none"), *SMOKE])
+    # Applying a won verdict writes its values and marks the exported verdict adopted.
+    won = {**document, "winner": "trial1", "adopt": True}
+    confirm.write_verdict(won, export / SCRATCH)
+    applied = confirm.apply_verdict(
+        confirm.committed_verdict(export / SCRATCH, "dqn"), export / SCRATCH,
+        tmp_path / "applied" / "hparams_by_scenario", grids=tmp_path / "grids",
+    )  # fmt: skip
+    assert applied is not None and applied.is_file()
+    assert yaml.safe_load((export / SCRATCH / "dqn_confirm.yaml").read_text())["adopted"]
     # Adoption writes the winner's values, or nothing when the incumbent won.
     for forced in ("trial1", "incumbent"):
         decided = {**document, "winner": forced, "adopt": forced != "incumbent"}

@@ -68,14 +68,14 @@ def test_a_learners_defaults_on_a_scenario_are_its_committed_studys_values(path)
     # A variant's adopted values are its own `hparams` choice (tune.adopt_variant).
     choice = [] if study == algo else [f"hparams={tune.variant_choice(study)}"]
     verdict = path.with_name(f"{study}_confirm.yaml")
-    if choice and not (verdict.is_file() and yaml.safe_load(verdict.read_text())["adopt"]):
+    if choice and not (verdict.is_file() and yaml.safe_load(verdict.read_text())["adopted"]):
         pytest.skip(f"{study} is a variant without adopted values")
     composed = compose_config(f"algo={algo}", f"env={scenario}", *choice).algo
     if scenario == "search":
         assert {key: getattr(composed, key) for key in best["values"]} == best["values"]
         return
-    decision = yaml.safe_load(verdict.read_text()) if verdict.is_file() else {"adopt": False}
-    if not decision["adopt"]:
+    decision = yaml.safe_load(verdict.read_text()) if verdict.is_file() else {"adopted": False}
+    if not decision["adopted"]:  # never won, or won and not applied yet (its grid retrains)
         assert composed == compose_config(f"algo={algo}", f"env={scenario}", "hparams=search").algo
         return
     (winner,) = [row for row in decision["candidates"] if row["label"] == decision["winner"]]
@@ -87,12 +87,17 @@ def test_every_scenario_defaults_file_comes_from_a_confirmation_its_trial_won():
         path = tune.defaults_file(scenario, algo)
         verdict = tune.ROOT / "results" / "tuning" / scenario / f"{algo}_confirm.yaml"
         assert verdict.is_file(), f"{path.name} has no confirmation {verdict}"
-        assert yaml.safe_load(verdict.read_text())["adopt"], f"{verdict} kept the incumbent"
+        decision = yaml.safe_load(verdict.read_text())
+        assert decision["adopt"], f"{verdict} kept the incumbent"
+        assert decision["adopted"], f"{verdict} is not marked adopted (confirm --adopt marks it)"
+    for path in (tune.ROOT / "results" / "tuning").glob("*/*_confirm.yaml"):
+        decision = yaml.safe_load(path.read_text())
+        assert decision["adopt"] or not decision["adopted"], f"{path}: adopted a kept incumbent"
     # A variant's files: one per confirmation a variant's trial won, none other.
     won = {
         f"{tune.variant_choice(d['study'])}_{d['scenario']}_{d['algo']}.yaml"
         for path in (tune.ROOT / "results" / "tuning").glob("*/*@*_confirm.yaml")
-        if (d := yaml.safe_load(path.read_text()))["adopt"]
+        if (d := yaml.safe_load(path.read_text()))["adopted"]
     }
     variant_files = {p.name for p in tune.DEFAULTS_DIR.glob("*.yaml")} - {
         tune.defaults_file(s, a).name for s, a in tune.adopted_defaults()

@@ -8,6 +8,7 @@ seeds:
 rule: highest mean over the confirmation seeds; the incumbent wins ties
 winner: trial9
 adopt: true
+adopted: true
 candidates:
 - label: incumbent
   trial: null

@@ -8,6 +8,7 @@ seeds:
 rule: highest mean over the confirmation seeds; the incumbent wins ties
 winner: trial21
 adopt: true
+adopted: true
 candidates:
 - label: incumbent
   trial: null

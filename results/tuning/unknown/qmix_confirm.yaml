@@ -13,6 +13,7 @@ protocol:
   n_uavs: 3
 winner: incumbent
 adopt: false
+adopted: false
 candidates:
 - label: incumbent
   trial: null

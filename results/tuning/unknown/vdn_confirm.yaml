@@ -13,6 +13,7 @@ protocol:
   n_uavs: 3
 winner: trial8
 adopt: true
+adopted: true
 candidates:
 - label: incumbent
   trial: null
