@@ -131,15 +131,24 @@ ABLATION_SEEDS := 0,1,2,3,4
 # (each list computed once, on first use: `python -m algos` takes seconds to import torch)
 ABLATION_OVERRIDES = $(eval ABLATION_OVERRIDES := $(subst $(comma),$(space),$(shell $(PY) -m algos ablation-overrides)))$(ABLATION_OVERRIDES)
 ABLATION_ANCHORS = $(eval ABLATION_ANCHORS := $(shell $(PY) -m algos non-learners))$(ABLATION_ANCHORS)
-ABLATION_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) podqn $(addprefix podqn@,$(ABLATION_OVERRIDES))
+# ABLATION_HPARAMS=<choice> adds `hparams=<choice>` to every PODQN row (training and
+# report), the anchors unchanged. Once PODQN adopts a scenario's own values, its committed
+# ablations there, trained with search's, are the `,hparams=search` rows
+# (benchmarks/rehome.py): `make ablate SCENARIO=unknown ABLATION_HPARAMS=search` reports
+# them again, where plain `make ablate` trains the ablations of the adopted values.
+ABLATION_HPARAMS ?=
+HPARAMS_OVERRIDE = $(if $(ABLATION_HPARAMS),hparams=$(ABLATION_HPARAMS))
+# A PODQN row's label with the choice (folder names sort their overrides: `hparams` last).
+hparams_row = $(if $(ABLATION_HPARAMS),$(1)$(if $(findstring @,$(1)),$(comma),@)hparams=$(ABLATION_HPARAMS),$(1))
+ABLATION_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) $(call hparams_row,podqn) $(foreach override,$(ABLATION_OVERRIDES),$(call hparams_row,podqn@$(override)))
 ABLATION_TRAIN = $(PY) -m benchmarks.train -m env=$(SCENARIO) env.n_uavs=$(UAVS) \
     seed=$(firstword $(subst $(comma),$(space),$(ABLATION_SEEDS))) 'seeds=[$(ABLATION_SEEDS)]' \
     budget=$(BUDGET) out_dir=results/grids threads=1 progress=false $(LAUNCH)
 ENV_PRESETS = $(basename $(notdir $(wildcard conf/env/*.yaml)))
 ablate: $(STAMP)
 	$(if $(and $(SCENARIO),$(wildcard conf/env/$(SCENARIO).yaml)),,$(error usage: make ablate SCENARIO=<$(subst $(space),|,$(ENV_PRESETS))>))
-	$(ABLATION_TRAIN) algo=podqn,$(ABLATION_ANCHORS)
-	$(foreach override,$(ABLATION_OVERRIDES),$(ABLATION_TRAIN) algo=podqn $(override) && ) true
+	$(if $(ABLATION_HPARAMS),$(ABLATION_TRAIN) algo=$(ABLATION_ANCHORS) && $(ABLATION_TRAIN) algo=podqn $(HPARAMS_OVERRIDE),$(ABLATION_TRAIN) algo=podqn$(comma)$(ABLATION_ANCHORS))
+	$(foreach override,$(ABLATION_OVERRIDES),$(ABLATION_TRAIN) algo=podqn $(override) $(HPARAMS_OVERRIDE) && ) true
 	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
 	    --out results/ablations/$(SCENARIO) --algos $(ABLATION_ROWS)
 
@@ -149,14 +158,14 @@ ablate: $(STAMP)
 # two side by side (P(with GRU > without) in aggregate.md) in
 # results/ablations/<scenario>-memory/. Finished cells are skipped.
 MEMORY_BASE := algo.front_end=linear
-MEMORY_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) podqn@$(MEMORY_BASE) podqn@$(MEMORY_BASE),algo.recurrent=false
+MEMORY_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) $(call hparams_row,podqn@$(MEMORY_BASE)) $(call hparams_row,podqn@$(MEMORY_BASE)$(comma)algo.recurrent=false)
 ablate-memory: $(STAMP)
 	$(if $(and $(SCENARIO),$(wildcard conf/env/$(SCENARIO).yaml)),,$(error usage: make ablate-memory SCENARIO=<$(subst $(space),|,$(ENV_PRESETS))>))
 	$(ABLATION_TRAIN) algo=$(ABLATION_ANCHORS)
-	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE)
-	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE) algo.recurrent=false
+	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE) $(HPARAMS_OVERRIDE)
+	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE) algo.recurrent=false $(HPARAMS_OVERRIDE)
 	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
-	    --out results/ablations/$(SCENARIO)-memory --algos $(MEMORY_ROWS) --focus podqn@$(MEMORY_BASE)
+	    --out results/ablations/$(SCENARIO)-memory --algos $(MEMORY_ROWS) --focus $(call hparams_row,podqn@$(MEMORY_BASE))
 
 # Does the variant's own study lift it? The linear-front-end variant with the values its
 # study on the scenario confirmed (TUNED_CHOICE: the `hparams` choice `benchmarks.confirm

@@ -233,6 +233,31 @@ def test_make_ablate_trains_every_variant_and_reports_only_those_rows():
     assert [r for r in rows if r.startswith("podqn")] == list(ablation_labels())
 
 
+@pytest.mark.parametrize("target", ["ablate", "ablate-memory"])
+def test_an_hparams_choice_goes_on_every_podqn_row_and_only_there(target):
+    """After PODQN adopts a scenario's values, its committed ablations are the
+    `,hparams=search` rows (benchmarks/rehome.py): ABLATION_HPARAMS=search trains (here:
+    skips) and reports those, the anchors unchanged. Each label the report asks for is
+    the folder its training command writes."""
+    run = make_dry_run(target, "SCENARIO=unknown", "ABLATION_HPARAMS=search")
+    assert run.returncode == 0, run.stderr
+    commands = dry_run_commands(run)
+    train = [c for c in commands if "benchmarks.train" in c]
+    podqn = [c.split("algo=podqn", 1)[1].split() for c in train if "algo=podqn" in c]
+    assert podqn and all(overrides[-1] == "hparams=search" for overrides in podqn)
+    (anchors,) = [c for c in train if "algo=podqn" not in c]
+    assert "hparams" not in anchors and "oracle" in anchors
+    written = [f"podqn{folder_variant(overrides, 'algo')}" for overrides in podqn]
+    report = next(c for c in commands if "benchmarks.report" in c)
+    rows = report.split("--algos", 1)[1].split("--focus", 1)[0].split()
+    assert [row for row in rows if row.startswith("podqn")] == written
+    assert rows[: len(NON_LEARNERS)] == list(NON_LEARNERS)
+    if target == "ablate":
+        assert written[0] == "podqn@hparams=search" and len(written) == 1 + len(ABLATIONS)
+    else:
+        assert report.endswith("--focus podqn@algo.front_end=linear,hparams=search")
+
+
 @pytest.mark.parametrize("arguments", [(), ("SCENARIO=nowhere",)])
 def test_make_ablate_without_a_known_scenario_stops_with_usage(arguments):
     run = make_dry_run("ablate", *arguments)
