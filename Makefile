@@ -132,7 +132,9 @@ ABLATION_SEEDS := 0,1,2,3,4
 ABLATION_OVERRIDES = $(eval ABLATION_OVERRIDES := $(subst $(comma),$(space),$(shell $(PY) -m algos ablation-overrides)))$(ABLATION_OVERRIDES)
 ABLATION_ANCHORS = $(eval ABLATION_ANCHORS := $(shell $(PY) -m algos non-learners))$(ABLATION_ANCHORS)
 # ABLATION_HPARAMS=<choice> adds `hparams=<choice>` to every PODQN row (training and
-# report), the anchors unchanged. Once PODQN adopts a scenario's own values, its committed
+# report), the anchors unchanged (in ablate-tuned and results-long: to the variant's row;
+# the tuned row is an hparams choice itself, and a long learner's search-valued row
+# comes from SEARCH_VALUE_ROWS). Once PODQN adopts a scenario's own values, its committed
 # ablations there, trained with search's, are the `,hparams=search` rows
 # (benchmarks/rehome.py): `make ablate SCENARIO=unknown ABLATION_HPARAMS=search` reports
 # them again, where plain `make ablate` trains the ablations of the adopted values.
@@ -174,11 +176,11 @@ ablate-memory: $(STAMP)
 # oracle it closes, per UAV count, in results/ablations/<scenario>-tuned/. A scenario
 # without confirmed values would train the untuned variant again: refused.
 TUNED_CHOICE := front_end-linear
-TUNED_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) podqn@$(MEMORY_BASE) podqn@hparams=$(TUNED_CHOICE)
+TUNED_ROWS = $(subst $(comma),$(space),$(ABLATION_ANCHORS)) $(call hparams_row,podqn@$(MEMORY_BASE)) podqn@hparams=$(TUNED_CHOICE)
 ablate-tuned: $(STAMP)
 	$(if $(wildcard conf/hparams_by_scenario/$(TUNED_CHOICE)_$(SCENARIO)_podqn.yaml),,$(error usage: make ablate-tuned SCENARIO=<$(subst $(space),|,$(patsubst $(TUNED_CHOICE)_%_podqn.yaml,%,$(notdir $(wildcard conf/hparams_by_scenario/$(TUNED_CHOICE)_*_podqn.yaml))))> (the scenarios where hparams=$(TUNED_CHOICE) has confirmed values)))
 	$(ABLATION_TRAIN) algo=$(ABLATION_ANCHORS)
-	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE)
+	$(ABLATION_TRAIN) algo=podqn $(MEMORY_BASE) $(HPARAMS_OVERRIDE)
 	$(ABLATION_TRAIN) algo=podqn hparams=$(TUNED_CHOICE)
 	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
 	    --out results/ablations/$(SCENARIO)-tuned --algos $(TUNED_ROWS) --focus podqn@hparams=$(TUNED_CHOICE)
@@ -197,9 +199,9 @@ LONG_TRAIN = $(PY) -m benchmarks.train -m env=unknown env.n_uavs=4 seed=0 'seeds
     budget=long out_dir=results/grids threads=1 progress=false $(LAUNCH)
 results-long: $(STAMP)
 	$(LONG_TRAIN) algo=$(LONG_LEARNERS),$(ABLATION_ANCHORS)
-	$(LONG_TRAIN) algo=podqn $(LONG_VARIANT)
+	$(LONG_TRAIN) algo=podqn $(LONG_VARIANT) $(HPARAMS_OVERRIDE)
 	$(PY) -m benchmarks.report results/grids/long --seeds 0 1 2 --scenarios unknown --n-uavs 4 \
-	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) podqn@$(LONG_VARIANT) \
+	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) $(call hparams_row,podqn@$(LONG_VARIANT)) \
 	    $(filter $(addsuffix @hparams=search,$(subst $(comma),$(space),$(LONG_LEARNERS))),$(call SEARCH_VALUE_ROWS,unknown))
 
 # The paper's potential-field claim (§4.6, Eq. 23: the field keeps UAVs apart): PODQN,

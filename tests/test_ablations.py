@@ -233,8 +233,18 @@ def test_make_ablate_trains_every_variant_and_reports_only_those_rows():
     assert [r for r in rows if r.startswith("podqn")] == list(ablation_labels())
 
 
-@pytest.mark.parametrize("target", ["ablate", "ablate-memory"])
-def test_an_hparams_choice_goes_on_every_podqn_row_and_only_there(target):
+HPARAMS_ROWS = {
+    "ablate": 1 + len(ABLATIONS),
+    "ablate-memory": 2,
+    "ablate-tuned": 1,
+    "results-long": 1,
+}
+"""How many PODQN rows of each target take ABLATION_HPARAMS (ablate-tuned's tuned row is
+an hparams choice itself; results-long's PODQN row is a long learner's)."""
+
+
+@pytest.mark.parametrize("target", sorted(HPARAMS_ROWS))
+def test_an_hparams_choice_goes_on_the_podqn_rows_and_only_there(target):
     """After PODQN adopts a scenario's values, its committed ablations are the
     `,hparams=search` rows (benchmarks/rehome.py): ABLATION_HPARAMS=search trains (here:
     skips) and reports those, the anchors unchanged. Each label the report asks for is
@@ -243,18 +253,21 @@ def test_an_hparams_choice_goes_on_every_podqn_row_and_only_there(target):
     assert run.returncode == 0, run.stderr
     commands = dry_run_commands(run)
     train = [c for c in commands if "benchmarks.train" in c]
-    podqn = [c.split("algo=podqn", 1)[1].split() for c in train if "algo=podqn" in c]
-    assert podqn and all(overrides[-1] == "hparams=search" for overrides in podqn)
-    (anchors,) = [c for c in train if "algo=podqn" not in c]
-    assert "hparams" not in anchors and "oracle" in anchors
-    written = [f"podqn{folder_variant(overrides, 'algo')}" for overrides in podqn]
+    chosen = [c for c in train if c.endswith(" hparams=search")]
+    assert len(chosen) == HPARAMS_ROWS[target], chosen
+    assert all("algo=podqn " in c for c in chosen)
+    assert not any("hparams=search" in c for c in train if c not in chosen)
+    assert any("oracle" in c for c in train if c not in chosen)  # the anchors, unchanged
+    written = [
+        f"podqn{folder_variant(c.split('algo=podqn ', 1)[1].split(), 'algo')}" for c in chosen
+    ]
     report = next(c for c in commands if "benchmarks.report" in c)
     rows = report.split("--algos", 1)[1].split("--focus", 1)[0].split()
-    assert [row for row in rows if row.startswith("podqn")] == written
-    assert rows[: len(NON_LEARNERS)] == list(NON_LEARNERS)
+    assert set(written) <= set(rows) and rows[: len(NON_LEARNERS)] == list(NON_LEARNERS)
     if target == "ablate":
-        assert written[0] == "podqn@hparams=search" and len(written) == 1 + len(ABLATIONS)
-    else:
+        assert [row for row in rows if row.startswith("podqn")] == written
+        assert written[0] == "podqn@hparams=search"
+    if target == "ablate-memory":
         assert report.endswith("--focus podqn@algo.front_end=linear,hparams=search")
 
 
