@@ -15,12 +15,19 @@ from benchmarks import rehome
 COMMITTED = rehome.ROOT / "results" / "grids" / "default" / "unknown"
 
 
-def _grid_with(tmp_path: Path, *cells: str) -> Path:
-    """A scratch grid holding the config.yaml of committed `unknown` cells (`algo/nN`)."""
+def _grid_with(tmp_path: Path, *cells: str, search_valued: bool = False) -> Path:
+    """A scratch grid holding the config.yaml of committed `unknown` cells (`algo/nN`).
+    `search_valued`: each cell's runs trained with search's values, which are its
+    `hparams=search` row once its learner adopted `unknown` values (moved unchanged)."""
     grids = tmp_path / "grids"
     for cell in cells:
-        for config in sorted((COMMITTED / cell).glob("seed[01]/config.yaml")):
-            target = grids / "default" / "unknown" / config.relative_to(COMMITTED)
+        name, count = cell.split("/")
+        moved = f"{name}{',' if '@' in name else '@'}{rehome.COMPARISON}/{count}"
+        source = COMMITTED / (moved if search_valued and (COMMITTED / moved).is_dir() else cell)
+        configs = sorted(source.glob("seed[01]/config.yaml"))
+        assert configs, f"no committed runs in {source}"
+        for config in configs:
+            target = grids / "default" / "unknown" / cell / config.parent.name / config.name
             target.parent.mkdir(parents=True)
             shutil.copy(config, target)
     return grids
@@ -53,14 +60,16 @@ def test_a_folder_name_reads_back_as_its_overrides(name, expected):
 
 def test_committed_cells_are_what_their_folders_compose_today(tmp_path):
     """Without an adopted file nothing moves: composing each folder's overrides gives the
-    recorded configs (the plain learner and an ablation variant)."""
-    grids = _grid_with(tmp_path, "dueling_dqn/n3", "podqn@algo.front_end=linear/n4")
+    recorded configs (a learner with adopted values and a variant with its own `hparams`
+    choice, cells that no later adoption moves)."""
+    grids = _grid_with(tmp_path, "dueling_dqn/n3", "podqn@hparams=front_end-linear/n4")
     assert rehome.rehome(grids, "unknown", "dueling_dqn") == []
     assert rehome.rehome(grids, "unknown", "podqn") == []
 
 
 def test_adopted_values_move_the_old_cells_to_the_hparams_search_row(tmp_path):
-    grids = _grid_with(tmp_path, "podqn/n3", "podqn@algo.front_end=linear/n3", "dqn/n3")
+    grids = _grid_with(tmp_path, "podqn/n3", "podqn@algo.front_end=linear/n3", search_valued=True)
+    _grid_with(tmp_path, "dqn/n3")
     conf = _adopted_conf(tmp_path, "podqn", lr=0.004, updates_per_episode=16.0)
     moves = rehome.rehome(grids, "unknown", "podqn", dry_run=True, conf_dir=conf)
     assert [(a.parent.name, b.parent.name) for a, b in moves] == [
