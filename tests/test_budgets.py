@@ -32,8 +32,11 @@ def test_make_results_long_reports_only_rows_with_long_cells():
     """Each variant row the long report asks for has committed cells at that budget: the
     report refuses a variant label without runs, and `make results-long` once asked for
     every `@hparams=search` row of `unknown`, Double DQN's and DQN's included, which never
-    ran the long budget (only the long learners' own adoptions are rows there)."""
-    run = make_dry_run("results-long")
+    ran the long budget (only the long learners' own adoptions are rows there). Once
+    PODQN adopts `unknown` values, its committed long variant cell is the
+    `,hparams=search` row, which `ABLATION_HPARAMS=search` names (README)."""
+    adopted = (ROOT / "conf" / "hparams_by_scenario" / "tuned_unknown_podqn.yaml").is_file()
+    run = make_dry_run("results-long", *(["ABLATION_HPARAMS=search"] if adopted else []))
     assert run.returncode == 0, run.stderr
     (report,) = [c for c in dry_run_commands(run) if "benchmarks.report" in c]
     rows = report.split("--algos", 1)[1].split()
