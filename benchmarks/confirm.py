@@ -145,8 +145,7 @@ def confirm(
     searched = set().union(*(row["values"] for row in rows))
     rows[0]["values"] = recorded_values(config, searched)
     winner = max(rows, key=lambda row: (row["confirm_mean"], row["label"] == INCUMBENT))
-    earlier = verdict_path(export_dir, name)
-    earlier = yaml.safe_load(earlier.read_text()) if earlier.is_file() else {}
+    earlier = read_verdict(export_dir, name) or {}
     document = {
         "algo": algo, "study": name, "scenario": scenario, "seeds": list(CONFIRM_SEEDS),
         "rule": "highest mean over the confirmation seeds; the incumbent wins ties",
@@ -184,13 +183,20 @@ def write_verdict(document: dict, export_dir: Path) -> None:
     atomic_write_text(verdict_path(export_dir, document["study"]), text)
 
 
-def committed_verdict(export_dir: Path, name: str) -> dict:
-    """The verdict an earlier confirmation wrote (`--committed`), so that adopting it
-    needs none of the candidates' run folders (a fresh clone has only the export)."""
+def read_verdict(export_dir: Path, name: str) -> dict | None:
+    """The verdict an earlier confirmation wrote, if any."""
     path = verdict_path(export_dir, name)
-    if not path.is_file():
+    return yaml.safe_load(path.read_text()) if path.is_file() else None
+
+
+def committed_verdict(export_dir: Path, name: str) -> dict:
+    """The exported verdict (`--committed`), so that adopting it needs none of the
+    candidates' run folders (a fresh clone has only the export)."""
+    document = read_verdict(export_dir, name)
+    if document is None:
+        path = verdict_path(export_dir, name)
         raise SystemExit(f"[confirm] no confirmation at {path}: run without --committed")
-    return yaml.safe_load(path.read_text())
+    return document
 
 
 def adopt_confirmed(document: dict, defaults_dir: Path = tune.DEFAULTS_DIR) -> Path | None:

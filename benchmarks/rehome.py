@@ -47,6 +47,13 @@ def split_folder(name: str) -> tuple[str, list[str]]:
     return base, overrides
 
 
+def comparison_folder(name: str) -> str:
+    """The folder an `algo` level's cells move to: `podqn` -> `podqn@hparams=search`,
+    `podqn@algo.front_end=linear` -> `podqn@algo.front_end=linear,hparams=search`."""
+    base, variant = split_folder(name)
+    return f"{base}{folder_variant([*variant, COMPARISON], 'algo')}"
+
+
 def cell_overrides(grids: Path, cell: Path) -> list[str]:
     """The overrides that name a cell's folder `<budget>/<scenario>/<algo>/n<N>` (each
     level with its variant suffix), as `make reproduce` passes them."""
@@ -95,8 +102,7 @@ def rehome(
                     f"[rehome] {cell}: its runs are neither today's defaults nor "
                     f"{COMPARISON}'s; retrain it or move it by hand"
                 )
-            target = cell.parents[1] / f"{algo}{folder_variant([*variant, COMPARISON], 'algo')}"
-            target = target / cell.name
+            target = cell.parents[1] / comparison_folder(name) / cell.name
             if target.exists():
                 raise SystemExit(f"[rehome] {target} exists; not merging {cell} into it")
             moves.append((cell, target))

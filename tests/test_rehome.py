@@ -22,7 +22,7 @@ def _grid_with(tmp_path: Path, *cells: str, search_valued: bool = False) -> Path
     grids = tmp_path / "grids"
     for cell in cells:
         name, count = cell.split("/")
-        moved = f"{name}{',' if '@' in name else '@'}{rehome.COMPARISON}/{count}"
+        moved = f"{rehome.comparison_folder(name)}/{count}"
         source = COMMITTED / (moved if search_valued and (COMMITTED / moved).is_dir() else cell)
         configs = sorted(source.glob("seed[01]/config.yaml"))
         assert configs, f"no committed runs in {source}"
