@@ -152,7 +152,7 @@ ablate: $(STAMP)
 	$(if $(ABLATION_HPARAMS),$(ABLATION_TRAIN) algo=$(ABLATION_ANCHORS) && $(ABLATION_TRAIN) algo=podqn $(HPARAMS_OVERRIDE),$(ABLATION_TRAIN) algo=podqn$(comma)$(ABLATION_ANCHORS))
 	$(foreach override,$(ABLATION_OVERRIDES),$(ABLATION_TRAIN) algo=podqn $(override) $(HPARAMS_OVERRIDE) && ) true
 	$(PY) -m benchmarks.report results/grids/$(BUDGET) --scenarios $(SCENARIO) --seeds $(subst $(comma),$(space),$(ABLATION_SEEDS)) \
-	    --out results/ablations/$(SCENARIO) --algos $(ABLATION_ROWS)
+	    --out results/ablations/$(SCENARIO) --algos $(ABLATION_ROWS) --focus $(call hparams_row,podqn)
 
 # Does memory pay once the conv front end is gone? The ablations above drop the GRU from
 # Table 1's network, where it may only make up for the conv front end; this drops it from
@@ -192,6 +192,7 @@ ablate-tuned: $(STAMP)
 # the same budget (the report refuses mixed budgets), into results/grids/long/; report and
 # sample-efficiency curves in results/long/, with the `@hparams=search` rows of the long
 # learners only (another learner's adoption on `unknown` has no long cells to report).
+# P(improvement) is PODQN's: with ABLATION_HPARAMS=search, its search-valued row's.
 # Finished cells are skipped.
 LONG_LEARNERS ?= podqn,qmix,vdn,dueling_dqn
 LONG_VARIANT  ?= algo.front_end=linear
@@ -202,7 +203,8 @@ results-long: $(STAMP)
 	$(LONG_TRAIN) algo=podqn $(LONG_VARIANT) $(HPARAMS_OVERRIDE)
 	$(PY) -m benchmarks.report results/grids/long --seeds 0 1 2 --scenarios unknown --n-uavs 4 \
 	    --out results/long --algos $(subst $(comma),$(space),$(ABLATION_ANCHORS) $(LONG_LEARNERS)) $(call hparams_row,podqn@$(LONG_VARIANT)) \
-	    $(filter $(addsuffix @hparams=search,$(subst $(comma),$(space),$(LONG_LEARNERS))),$(call SEARCH_VALUE_ROWS,unknown))
+	    $(filter $(addsuffix @hparams=search,$(subst $(comma),$(space),$(LONG_LEARNERS))),$(call SEARCH_VALUE_ROWS,unknown)) \
+	    --focus $(call hparams_row,podqn)
 
 # The paper's potential-field claim (§4.6, Eq. 23: the field keeps UAVs apart): PODQN,
 # random and the references on `search` with the field off (`env.apf=false`, which lands

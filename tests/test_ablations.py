@@ -229,8 +229,9 @@ def test_make_ablate_trains_every_variant_and_reports_only_those_rows():
     assert any("algo=podqn,random," in c and "oracle" in c for c in train)
     report = next(c for c in commands if "benchmarks.report" in c)
     assert "results/grids/default" in report and "--out results/ablations/unknown" in report
-    rows = report.split("--algos", 1)[1].split()
-    assert [r for r in rows if r.startswith("podqn")] == list(ablation_labels())
+    rows, focus = report.split("--algos", 1)[1].split("--focus", 1)
+    assert [r for r in rows.split() if r.startswith("podqn")] == list(ablation_labels())
+    assert focus.split() == ["podqn"]  # P(PODQN > variant)
 
 
 HPARAMS_ROWS = {
@@ -264,11 +265,15 @@ def test_an_hparams_choice_goes_on_the_podqn_rows_and_only_there(target):
     report = next(c for c in commands if "benchmarks.report" in c)
     rows = report.split("--algos", 1)[1].split("--focus", 1)[0].split()
     assert set(written) <= set(rows) and rows[: len(NON_LEARNERS)] == list(NON_LEARNERS)
+    # P(improvement) is of a row the grid holds: the default `podqn`, without runs once
+    # PODQN adopts the scenario's values, once dropped the section from aggregate.md
+    (focus,) = report.split("--focus", 1)[1].split()
+    assert focus in rows
     if target == "ablate":
         assert [row for row in rows if row.startswith("podqn")] == written
-        assert written[0] == "podqn@hparams=search"
+        assert written[0] == focus == "podqn@hparams=search"
     if target == "ablate-memory":
-        assert report.endswith("--focus podqn@algo.front_end=linear,hparams=search")
+        assert focus == "podqn@algo.front_end=linear,hparams=search"
 
 
 @pytest.mark.parametrize("arguments", [(), ("SCENARIO=nowhere",)])

@@ -34,13 +34,18 @@ def test_make_results_long_reports_only_rows_with_long_cells():
     every `@hparams=search` row of `unknown`, Double DQN's and DQN's included, which never
     ran the long budget (only the long learners' own adoptions are rows there). Once
     PODQN adopts `unknown` values, its committed long variant cell is the
-    `,hparams=search` row, which `ABLATION_HPARAMS=search` names (README)."""
+    `,hparams=search` row, which `ABLATION_HPARAMS=search` names (README), and so is
+    the PODQN row whose P(improvement) the report gives."""
     adopted = (ROOT / "conf" / "hparams_by_scenario" / "tuned_unknown_podqn.yaml").is_file()
     run = make_dry_run("results-long", *(["ABLATION_HPARAMS=search"] if adopted else []))
     assert run.returncode == 0, run.stderr
     (report,) = [c for c in dry_run_commands(run) if "benchmarks.report" in c]
-    rows = report.split("--algos", 1)[1].split()
+    rows, focus = report.split("--algos", 1)[1].split("--focus", 1)
+    rows, (focus,) = rows.split(), focus.split()
     assert "dueling_dqn@hparams=search" in rows  # adopted on unknown, a long learner
-    for row in (r for r in rows if "@" in r):
+    # P(improvement) is PODQN's, of the row that holds its long cells (an empty focus
+    # once dropped the whole section from aggregate.md)
+    assert focus.startswith("podqn") and focus in rows
+    for row in {focus, *(r for r in rows if "@" in r)}:
         cells = ROOT / "results" / "grids" / "long" / "unknown" / row / "n4"
         assert list(cells.glob("seed*/summary.json")), f"{row}: no long cells under {cells}"
