@@ -13,7 +13,7 @@ protocol:
   n_uavs: 3
 winner: trial21
 adopt: true
-adopted: false
+adopted: true
 candidates:
 - label: incumbent
   trial: null

@@ -27,22 +27,37 @@ env:
   r_move: 1.0
   r_out: 10.0
   r_col: 10.0
+  detect_prob: 1.0
+  detect_falloff: 0.0
+  false_alarm_prob: 0.0
+  comm_range: null
+  comm_delay: 0
+  wind_speed: 0.0
+  wind_direction: null
+  wind_gust: 0.0
+  obstacles_file: ''
+  a_obs: 5.0
+  r_obs: 10.0
 algo:
   name: podqn
-  lr: 0.002596496032203409
+  lr: 0.002735397415495043
   gamma: 0.95
   grad_clip: 10.0
-  batch_episodes: 4
+  batch_episodes: 8
   buffer_episodes: 3000
   eps_init: 1.0
   eps_min: 0.05
   target_update: soft
-  tau: 0.040667647191329634
+  tau: 0.019836490408740536
   hard_update_interval: 200
   loss_function: l2
-  reward_scale: 0.01
-  updates_per_episode: 8.0
+  reward_scale: 1.0
+  updates_per_episode: 16.0
   rnn_hidden: 64
+  front_end: conv
+  dueling: true
+  double: true
+  recurrent: true
 budget:
   name: default
   total_frames: 80000
@@ -52,6 +67,7 @@ budget:
   eps_anneal_frames: 40000
   learning_starts: 1600
   checkpoint_every: 20000
+  absolute_episodes: 200
 logger:
   name: csv
   project: uav-search-bench
@@ -62,4 +78,7 @@ out_dir: results/grids
 threads: 1
 progress: false
 overwrite: false
+compile_env: false
+compile_update: false
+stack_update: auto
 seeds: []

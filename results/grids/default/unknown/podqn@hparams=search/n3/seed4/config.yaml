@@ -1,0 +1,69 @@
+env:
+  name: unknown
+  n_uavs: 3
+  width: 50.0
+  height: 50.0
+  speed: 1.0
+  t_limit: 50
+  sensor_range: 7.5
+  rho0: 3.0
+  mu: 0.8
+  d_min: 0.5
+  apf: true
+  collision_distance: 1.0
+  spawn: random
+  targets_file: ''
+  layout: shifted
+  target_jitter: 2.0
+  target_speed: 0.0
+  obs: paper
+  agent_id: false
+  a_t: 10.0
+  a_out: 3.0
+  a_move: 1.0
+  a_col: 5.0
+  r_t: 10.0
+  r_all: 10.0
+  r_move: 1.0
+  r_out: 10.0
+  r_col: 10.0
+algo:
+  name: podqn
+  lr: 0.002596496032203409
+  gamma: 0.95
+  grad_clip: 10.0
+  batch_episodes: 4
+  buffer_episodes: 3000
+  eps_init: 1.0
+  eps_min: 0.05
+  target_update: soft
+  tau: 0.040667647191329634
+  hard_update_interval: 200
+  loss_function: l2
+  reward_scale: 0.01
+  updates_per_episode: 8.0
+  rnn_hidden: 64
+  front_end: conv
+  dueling: true
+  double: true
+  recurrent: true
+budget:
+  name: default
+  total_frames: 80000
+  num_envs: 16
+  eval_every: 4000
+  eval_episodes: 20
+  eps_anneal_frames: 40000
+  learning_starts: 1600
+  checkpoint_every: 20000
+logger:
+  name: csv
+  project: uav-search-bench
+  wandb_mode: offline
+seed: 4
+device: cpu
+out_dir: results/grids
+threads: 1
+progress: false
+overwrite: false
+seeds: []
