@@ -25,6 +25,21 @@ def compose_config(*overrides: str, typed: bool = True):
     return OmegaConf.to_object(cfg) if typed else cfg
 
 
+def registry_lists() -> tuple[str, ...]:
+    """The Makefile's registry lists as command-line variables, from this process's
+    registry: each `$(shell python -m algos ...)` they replace imports torch (about 5 s).
+    For dry runs whose subject is the rows, not the lists;
+    `test_make_ablate_trains_every_variant_and_reports_only_those_rows` checks the
+    Makefile's own computation of both against the same registry."""
+    from algos.podqn import ablation_overrides
+    from algos.registry import NON_LEARNERS
+
+    return (
+        f"ABLATION_OVERRIDES={' '.join(ablation_overrides())}",
+        f"ABLATION_ANCHORS={','.join(NON_LEARNERS)}",
+    )
+
+
 def make_dry_run(target: str, *arguments: str) -> subprocess.CompletedProcess:
     """`make -n <target>`: what it would run, without running it (STAMP= : never
     bootstrap the shared virtualenv from a test)."""

@@ -29,7 +29,13 @@ from benchmarks.report.paper_numbers import display_name
 from conf.checks import ConfigValueError
 from conf.run_identity import folder_variant
 from envs import UAVSearchEnv
-from tests.conftest import CONF_DIR, compose_config, dry_run_commands, make_dry_run
+from tests.conftest import (
+    CONF_DIR,
+    compose_config,
+    dry_run_commands,
+    make_dry_run,
+    registry_lists,
+)
 from tests.test_train_seeds import learners_with_one_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -250,7 +256,7 @@ def test_an_hparams_choice_goes_on_the_podqn_rows_and_only_there(target):
     `,hparams=search` rows (benchmarks/rehome.py): ABLATION_HPARAMS=search trains (here:
     skips) and reports those, the anchors unchanged. Each label the report asks for is
     the folder its training command writes."""
-    run = make_dry_run(target, "SCENARIO=unknown", "ABLATION_HPARAMS=search")
+    run = make_dry_run(target, "SCENARIO=unknown", "ABLATION_HPARAMS=search", *registry_lists())
     assert run.returncode == 0, run.stderr
     commands = dry_run_commands(run)
     train = [c for c in commands if "benchmarks.train" in c]
@@ -286,7 +292,7 @@ def test_make_ablate_without_a_known_scenario_stops_with_usage(arguments):
 def test_make_results_apf_trains_without_the_field_and_reports_both_scenarios():
     """The potential-field comparison: the same entries with `env.apf=false`, whose runs
     land in the scenario folder the report is then pointed at beside `search`."""
-    run = make_dry_run("results-apf")
+    run = make_dry_run("results-apf", *registry_lists())
     assert run.returncode == 0, run.stderr
     commands = dry_run_commands(run)
     (train,) = [c for c in commands if "benchmarks.train" in c]
@@ -329,7 +335,7 @@ def test_make_pair_grids_train_the_linear_variant_and_a_second_row_and_report_bo
     it its confirmed values: each trains the untuned variant and the second row on seeds
     0-4 and reports the pair."""
     grid = PAIR_GRIDS[target]
-    run = make_dry_run(target, "SCENARIO=unknown")
+    run = make_dry_run(target, "SCENARIO=unknown", *registry_lists())
     assert run.returncode == 0, run.stderr
     commands = dry_run_commands(run)
     train = [c for c in commands if "benchmarks.train" in c]
