@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+from benchmarks.tune import adopted_defaults
 from tests.conftest import compose_config, dry_run_commands, make_dry_run, registry_lists
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -36,8 +37,7 @@ def test_make_results_long_reports_only_rows_with_long_cells():
     PODQN adopts `unknown` values, its committed long variant cell is the
     `,hparams=search` row, which `ABLATION_HPARAMS=search` names (README), and so is
     the PODQN row whose P(improvement) the report gives."""
-    adopted = (ROOT / "conf" / "hparams_by_scenario" / "tuned_unknown_podqn.yaml").is_file()
-    hparams = ["ABLATION_HPARAMS=search"] if adopted else []
+    hparams = ["ABLATION_HPARAMS=search"] if ("unknown", "podqn") in adopted_defaults() else []
     run = make_dry_run("results-long", *hparams, *registry_lists())
     assert run.returncode == 0, run.stderr
     (report,) = [c for c in dry_run_commands(run) if "benchmarks.report" in c]
