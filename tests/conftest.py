@@ -10,7 +10,8 @@ import torch
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from algos.registry import ALGORITHMS
+from algos.podqn import ablation_overrides
+from algos.registry import ALGORITHMS, NON_LEARNERS
 from conf.schema import register_configs
 
 CONF_DIR = Path(__file__).resolve().parents[1] / "conf"
@@ -31,9 +32,6 @@ def registry_lists() -> tuple[str, ...]:
     For dry runs whose subject is the rows, not the lists;
     `test_make_ablate_trains_every_variant_and_reports_only_those_rows` checks the
     Makefile's own computation of both against the same registry."""
-    from algos.podqn import ablation_overrides
-    from algos.registry import NON_LEARNERS
-
     return (
         f"ABLATION_OVERRIDES={' '.join(ablation_overrides())}",
         f"ABLATION_ANCHORS={','.join(NON_LEARNERS)}",
