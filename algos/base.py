@@ -136,6 +136,9 @@ class Algorithm(ABC):
     team_reward: ClassVar[bool] = False
     """Learns from the team reward (mixers) rather than each UAV's own reward."""
     learns: ClassVar[bool] = True
+    on_policy: ClassVar[bool] = False
+    """Learns from each freshly collected batch (PPO: `algos.training.on_policy`) instead
+    of a replay buffer; `algos.training.trainer` picks the loop by it."""
     double_dqn: ClassVar[bool] = False
     """Bootstrap with the online argmax evaluated by the target net (Eq. 12): what the
     default `bootstrap_value` reads."""

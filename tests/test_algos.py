@@ -33,6 +33,7 @@ def build(name: str, n_uavs: int = 3, num_envs: int = 4, **env_kwargs):
 def test_registry_starts_with_the_papers_seven_in_table_order():
     assert list(ALGORITHMS) == [
         "random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn",
+        "ippo", "mappo",  # SPEC §10: on-policy learners
         "keep_yaw", "prior_seek", "lawnmower",  # SPEC §6 reference policies, after the paper's
         "oracle",  # SPEC §9: the ceiling
     ]  # fmt: skip

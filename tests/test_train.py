@@ -41,7 +41,9 @@ def metrics_only(rows: list[dict[str, str]]) -> list[dict[str, str]]:
 @pytest.mark.parametrize("n_uavs", [3, 5])
 @pytest.mark.parametrize("algo", list(ALGORITHMS))
 def test_smoke_budget_runs_end_to_end_and_writes_outputs(algo, n_uavs, tmp_path):
-    cfg = compose_config(f"algo={algo}", "budget=smoke", f"env.n_uavs={n_uavs}")
+    # An on-policy learner collects as many envs as budget=smoke's (4 batches of 8).
+    envs = ["algo.num_envs=8"] if get_algorithm(algo).on_policy else []
+    cfg = compose_config(f"algo={algo}", "budget=smoke", f"env.n_uavs={n_uavs}", *envs)
     summary = trainer.train(cfg, tmp_path)
     assert summary["status"] == "finished" and summary["frames"] == 1600
     assert (tmp_path / "config.yaml").read_text().count(f"name: {algo}") == 1
@@ -54,7 +56,9 @@ def test_smoke_budget_runs_end_to_end_and_writes_outputs(algo, n_uavs, tmp_path)
     assert all(0 <= float(row["targets_found"]) <= 15 for row in evals)
     train_rows = read_csv(tmp_path / "train.csv")
     assert tuple(train_rows[0]) == TRAIN_COLUMNS and len(train_rows) == 4
-    if get_algorithm(algo).learns:
+    if get_algorithm(algo).on_policy:  # no epsilon: the policy's own distribution explores
+        assert summary["updates"] == 4 * 5 * 4  # batches x epochs x minibatches
+    elif get_algorithm(algo).learns:
         assert summary["updates"] > 0
         assert float(train_rows[-1]["epsilon"]) < 1.0
 

@@ -18,7 +18,7 @@ import algos.training.cell as cell_module
 import algos.training.stacked as stacked_module
 import algos.training.trainer as trainer
 from algos.losses import batch_tensors, gru_sequence
-from algos.registry import LEARNERS, get_algorithm
+from algos.registry import Q_LEARNERS, get_algorithm
 from algos.training import components
 from algos.training.preemption import Preempted
 from algos.training.stacked import StackedUpdate
@@ -210,7 +210,7 @@ def learners_with_one_batch(cfg, seeds=(0, 1)) -> list[tuple]:
     return parts
 
 
-@pytest.mark.parametrize("algo", LEARNERS)
+@pytest.mark.parametrize("algo", Q_LEARNERS)  # the vmapped TD update
 def test_the_vmapped_loss_of_each_seed_equals_its_loss_module(algo):
     cfg = compose_config(f"algo={algo}", "budget=smoke", "algo.batch_episodes=4")
     parts = learners_with_one_batch(cfg)

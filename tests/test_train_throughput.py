@@ -97,3 +97,22 @@ def test_reference_loss_equals_the_learners_loss_on_the_same_batch(algo):
     before = [p.detach().clone() for p in reference.params]
     assert math.isfinite(reference.step(sampled).item())
     assert any(not torch.equal(a, b) for a, b in zip(before, reference.params, strict=True))
+
+
+def test_on_policy_rows_sit_beside_the_q_learners_in_one_run(tmp_path):
+    """`--algos dqn,ippo`: one table, both rows with env-only and end-to-end frames/s for
+    their own batch (16 envs for DQN, IPPO's 200); IPPO's end to end is its collection
+    plus its PPO epochs, and it has no replay-buffer columns."""
+    out = tmp_path / "mixed.csv"
+    dqn, ippo = train_throughput.main(
+        ["--quick", "--algos", "dqn,ippo", "--batches", "1", "--out", str(out)]
+    )
+    assert (dqn["num_envs"], ippo["num_envs"]) == (16, 200)
+    for row in (dqn, ippo):
+        assert 0 < row["end_to_end_frames_per_s"] <= row["frames_per_s"]
+        assert row["env_only_frames_per_s"] > 0
+    assert ippo["updates_timed"] == 5 * 4  # one batch's epochs x minibatches
+    assert all(math.isnan(ippo[key]) for key in ("ref_updates_per_s", *RATIOS))
+    per_1k = ippo["collect_s_per_1k_episodes"] + ippo["update_s_per_1k_episodes"]
+    assert math.isclose(ippo["s_per_1k_episodes"], per_1k, abs_tol=0.02)
+    assert [row["algo"] for row in csv.DictReader(out.open())] == ["dqn", "ippo"]

@@ -25,6 +25,7 @@ from algos.training.components import (
     DivergenceError,
     buffer_restore,
     buffer_snapshot,
+    collection_envs,
     epsilon_at,
     make_collector,
     make_env,
@@ -137,7 +138,7 @@ class Cell:
         if collected != cfg.budget.total_frames and self.state.frames == 0:
             print(
                 f"[budget] budget.total_frames={cfg.budget.total_frames} is not a whole number "
-                f"of batches (budget.num_envs x env.t_limit = {self.frames_per_batch} frames): "
+                f"of batches (envs per batch x env.t_limit = {self.frames_per_batch} frames): "
                 f"the run collects {self.n_batches} batches = {collected} frames"
             )
         self.bar = tqdm(
@@ -151,7 +152,8 @@ class Cell:
     def _build(self, cfg: TrainConfig, device) -> None:
         budget, t_limit = cfg.budget, cfg.env.t_limit
         # -- components --------------------------------------------------------------------
-        self.base_env = make_env(cfg, budget.num_envs, cfg.seed, device)
+        self.num_envs = collection_envs(cfg)
+        self.base_env = make_env(cfg, self.num_envs, cfg.seed, device)
         self.algo = algo = get_algorithm(cfg.algo.name)(cfg.algo, self.base_env)
         env = with_transforms(self.base_env, algo, cfg.compile_env)
         self.eval_seed = cfg.seed + EVAL_SEED_OFFSET
@@ -160,14 +162,18 @@ class Cell:
         )
         self.actor, self.exploration, policy = make_policy(algo, device)
         # -- collector: every batch is num_envs fresh, whole episodes ----------------------
-        self.frames_per_batch = budget.num_envs * t_limit
+        self.frames_per_batch = self.num_envs * t_limit
         self.n_batches = math.ceil(budget.total_frames / self.frames_per_batch)
         # -- replay buffer: capacity and batch counted in episodes (SPEC §3) ----------------
-        self.buffer = make_replay_buffer(cfg, algo, device) if algo.learns else None
+        # (on-policy learners learn from each batch as collected: `self.rollout`)
+        off_policy = algo.learns and not algo.on_policy
+        self.buffer = make_replay_buffer(cfg, algo, device) if off_policy else None
+        self.rollout = None
         # -- loss, target network, optimizer -----------------------------------------------
         self.loss_module, self.target_updater, self.optimizer = make_learner(
             cfg, algo, self.actor, device
         )
+        self.advantage = algo.make_advantage(self.loss_module) if algo.on_policy else None
         # -- logger ------------------------------------------------------------------------
         self.logger = make_logger(cfg, self.run.path)
         # -- resume ------------------------------------------------------------------------
@@ -205,11 +211,17 @@ class Cell:
             self.epsilon = epsilon_at(self.state.frames, self.cfg)
             if self.exploration is not None:
                 self.exploration.eps.fill_(self.epsilon)
-            episodes = replay_episodes(next(self.batches), self.algo)
-            self.collect_time = time.perf_counter() - start
+            batch = next(self.batches)
             self.state.batches += 1
             self.state.frames += self.frames_per_batch
-            self.state.episodes += self.cfg.budget.num_envs
+            if self.algo.on_policy:  # every step, the episodes begun after a reset included
+                self.rollout = batch
+                self.state.episodes += int(batch.get(("next", "done")).sum())
+                self.collect_time = time.perf_counter() - start
+                return
+            episodes = replay_episodes(batch, self.algo)
+            self.collect_time = time.perf_counter() - start
+            self.state.episodes += self.num_envs
             if self.algo.learns:
                 self.buffer.extend(episodes)
 

@@ -53,6 +53,16 @@ def resolve_device(name: str) -> torch.device:
     return device
 
 
+def collection_envs(cfg) -> int:
+    """Envs a batch collects side by side: `budget.num_envs`, or an on-policy learner's
+    own `algo.num_envs` (hundreds: SPEC §10), capped so that one batch never holds more
+    frames than the whole budget (`budget=smoke`'s 1,600 frames are one batch of 32 envs:
+    every learner still collects exactly the budget's frames)."""
+    if not hasattr(cfg.algo, "num_envs"):
+        return cfg.budget.num_envs
+    return max(min(cfg.algo.num_envs, cfg.budget.total_frames // cfg.env.t_limit), 1)
+
+
 def make_env(cfg, num_envs: int, seed: int, device) -> UAVSearchEnv:
     return UAVSearchEnv(num_envs=num_envs, device=device, seed=seed, config=cfg.env)
 
@@ -84,6 +94,8 @@ def replay_episodes(batch: TensorDictBase, algo: Algorithm) -> TensorDictBase:
 def make_policy(algo: Algorithm, device) -> tuple[Any, Any, Any]:
     """(greedy actor, epsilon-greedy module or None, the policy the collector runs)."""
     actor = algo.make_actor().to(device)
+    if algo.on_policy:  # a stochastic policy: the collector samples it, evaluation takes its mode
+        return actor, None, actor
     exploration = algo.make_exploration().to(device) if algo.learns else None
     policy = TensorDictSequential(actor, exploration) if algo.learns else actor
     return actor, exploration, policy
@@ -132,7 +144,7 @@ def make_learner(cfg, algo: Algorithm, actor, device) -> tuple[Any, Any, Any]:
     if not algo.learns:
         return None, None, None
     loss_module = algo.make_loss(actor).to(device)
-    target_updater = algo.make_target_updater(loss_module)
+    target_updater = None if algo.on_policy else algo.make_target_updater(loss_module)
     optimizer = torch.optim.Adam(loss_module.parameters(), lr=cfg.algo.lr)
     return loss_module, target_updater, optimizer
 

@@ -21,6 +21,7 @@ from typing import Any
 
 from algos.training.cell import Cell
 from algos.training.components import DivergenceError
+from algos.training.on_policy import ppo_update
 from algos.training.preemption import PreemptionGuard
 from algos.training.stacked import SeedsDiverged, StackedUpdate, stack_batches
 from conf.schema import TrainConfig
@@ -76,8 +77,11 @@ def _train_side_by_side(
     cells: dict[int, Cell], summaries: dict[int, Any], guard: PreemptionGuard
 ) -> None:
     """The cells' batches in lockstep, their updates as one (vmapped if S > 1)."""
-    failures = []
     active = list(cells.values())
+    if active and active[0].algo.on_policy:
+        _train_on_policy(cells, summaries, guard)
+        return
+    failures = []
     stack = _stack(active)
     for _ in range(active[0].remaining if active else 0):
         for cell in active:
@@ -106,12 +110,46 @@ def _train_side_by_side(
             if stack is not None:
                 stack.export(index, cell.loss_module, cell.optimizer, cell.target_updater)
             cell.record(losses[cell], update_time, guard, stack.mode if stack else "")
-        if guard.requested:
-            for cell in active:
-                cell.checkpoint_now()
-                cell.close()
-            where = ", ".join(str(cell.run.path) for cell in active)
-            guard.stop(f"checkpoint at frame {active[0].state.frames} in {where}; rerun to resume")
+        _stop_if_requested(active, guard)
+    _finish(cells, active, summaries, failures)
+
+
+def _train_on_policy(
+    cells: dict[int, Cell], summaries: dict[int, Any], guard: PreemptionGuard
+) -> None:
+    """On-policy learners (`algos.training.on_policy`): each seed learns from the batch it
+    just collected, seed after seed, batch by batch (lockstep, so a signal stops every
+    seed at the same frame)."""
+    failures, active = [], list(cells.values())
+    for _ in range(active[0].remaining if active else 0):
+        for cell in list(active):
+            cell.collect()
+            start = time.perf_counter()
+            try:
+                with cell.rng():
+                    losses = ppo_update(cell)
+            except DivergenceError as error:
+                failures.append(str(cell.fail(error)))
+                active.remove(cell)
+                continue
+            cell.state.updates += len(losses)
+            cell.record(losses, time.perf_counter() - start, guard, "on-policy")
+        _stop_if_requested(active, guard)
+    _finish(cells, active, summaries, failures)
+
+
+def _stop_if_requested(active: list[Cell], guard: PreemptionGuard) -> None:
+    """After a signal: checkpoint every seed at this batch boundary, then stop."""
+    if not guard.requested or not active:
+        return
+    for cell in active:
+        cell.checkpoint_now()
+        cell.close()
+    where = ", ".join(str(cell.run.path) for cell in active)
+    guard.stop(f"checkpoint at frame {active[0].state.frames} in {where}; rerun to resume")
+
+
+def _finish(cells: dict[int, Cell], active: list[Cell], summaries: dict[int, Any], failures):
     for seed, cell in cells.items():
         if cell in active:
             summaries[seed] = cell.finish()

@@ -249,7 +249,7 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
             rows.append(measure_evaluation(name, args.n_uavs, args.threads, repeats))
             print(text_table.row(TABLE, rows[-1]), flush=True)
         for name in algos:
-            if get_algorithm(name).learns:
+            if get_algorithm(name).learns and not get_algorithm(name).on_policy:
                 rows.append(measure_update(name, args.n_uavs, args.threads, updates, args.seeds))
                 print(text_table.row(TABLE, rows[-1]), flush=True)
     write_csv(args.out, CSV_COLUMNS, rows)

@@ -222,9 +222,9 @@ def plot(env_rows: list[dict], update_rows: list[dict], path: Path) -> None:
 def sweep(args) -> tuple[list[dict], list[dict], list[dict]]:
     from tqdm import tqdm
 
-    from algos.registry import LEARNERS
+    from algos.registry import Q_LEARNERS  # the stacked TD update's cost
 
-    algos = args.algos or list(LEARNERS)
+    algos = args.algos or list(Q_LEARNERS)
     env = ["--point", "env", "--min-time", str(args.min_time)]
     jobs = [  # (row identity, the point's arguments)
         ({"curve": "env_vs_n", "n_uavs": n, "num_envs": args.env_num_envs}, env)

@@ -106,6 +106,8 @@ CSV_COLUMNS = (
     "collect_s_per_1k_episodes",
     "update_s_per_1k_episodes",
     "s_per_1k_episodes",
+    "env_only_frames_per_s",
+    "end_to_end_frames_per_s",
 )
 
 
@@ -255,12 +257,7 @@ def measure_cell(
     collect_s = EPISODES * t_limit / frames_per_s
     update_s = EPISODES * ratio / updates_per_s if algo.learns else 0.0
     return {
-        "algo": algo_name,
-        "n_uavs": n_uavs,
-        "threads": threads,
-        "num_envs": budget.num_envs,
-        "t_limit": t_limit,
-        "batches_timed": n_batches,
+        **_shared_columns(algo_name, n_uavs, threads, budget.num_envs, cfg, n_batches),
         "updates_timed": n_updates if algo.learns else 0,
         "frames_per_s": round(frames_per_s, 1),
         **rates,
@@ -271,6 +268,82 @@ def measure_cell(
         "collect_s_per_1k_episodes": round(collect_s, 2),
         "update_s_per_1k_episodes": round(update_s, 2),
         "s_per_1k_episodes": round(collect_s + update_s, 2),
+        "end_to_end_frames_per_s": round(EPISODES * t_limit / (collect_s + update_s), 1),
+    }
+
+
+def _shared_columns(algo_name, n_uavs, threads, num_envs, cfg, n_batches) -> dict[str, Any]:
+    """The row's identity and the env alone on the same batch (random actions): what the
+    learner's collection and updates cost on top of the simulation."""
+    env = components.make_env(cfg, num_envs, cfg.seed, "cpu")
+    env.rollout(cfg.env.t_limit, break_when_any_done=False)  # warm-up
+    start = time.perf_counter()
+    for _ in range(n_batches):
+        env.rollout(cfg.env.t_limit, break_when_any_done=False)
+    env_only = n_batches * num_envs * cfg.env.t_limit / (time.perf_counter() - start)
+    return {
+        "algo": algo_name,
+        "n_uavs": n_uavs,
+        "threads": threads,
+        "num_envs": num_envs,
+        "t_limit": cfg.env.t_limit,
+        "batches_timed": n_batches,
+        "env_only_frames_per_s": round(env_only, 1),
+    }
+
+
+def measure_on_policy_cell(
+    algo_name: str, n_uavs: int, threads: int, n_batches: int, seed: int = 0,
+    overrides: Sequence[str] = (),
+) -> dict[str, Any]:  # fmt: skip
+    """An on-policy learner's batches as `train` runs them: collect num_envs x t_limit
+    frames, then its PPO epochs (`algos.training.on_policy.ppo_update`), each timed."""
+    from algos.training.on_policy import ppo_update
+
+    cfg = compose_config(
+        f"algo={algo_name}", f"env.n_uavs={n_uavs}", f"threads={threads}", f"seed={seed}",
+        *overrides,
+    )  # fmt: skip
+    cfg.validate()
+    torch.manual_seed(cfg.seed)
+    num_envs, t_limit = components.collection_envs(cfg), cfg.env.t_limit
+    base_env = components.make_env(cfg, num_envs, cfg.seed, "cpu")
+    algo = get_algorithm(cfg.algo.name)(cfg.algo, base_env)
+    actor, _, policy = components.make_policy(algo, "cpu")
+    loss_module, _, optimizer = components.make_learner(cfg, algo, actor, "cpu")
+    # `ppo_update` reads a cell's learner and batch: the same pieces, without a run folder.
+    cell = argparse.Namespace(
+        cfg=cfg, loss_module=loss_module, optimizer=optimizer,
+        advantage=algo.make_advantage(loss_module), rollout=None,
+    )  # fmt: skip
+    collector = components.make_collector(
+        components.with_transforms(base_env, algo), policy, num_envs * t_limit,
+        WARMUP_BATCHES + n_batches, "cpu",
+    )  # fmt: skip
+    collect_times, update_times, updates = [], [], 0
+    batches = iter(collector)
+    for index in range(WARMUP_BATCHES + n_batches):
+        start = time.perf_counter()
+        cell.rollout = next(batches)
+        collected = time.perf_counter()
+        updates = len(ppo_update(cell))
+        if index >= WARMUP_BATCHES:
+            collect_times.append(collected - start)
+            update_times.append(time.perf_counter() - collected)
+    collector.shutdown()
+    frames = num_envs * t_limit
+    collect_s, update_s = statistics.median(collect_times), statistics.median(update_times)
+    per_1k = EPISODES * t_limit / frames
+    return {
+        **dict.fromkeys(CSV_COLUMNS, math.nan),
+        **_shared_columns(algo_name, n_uavs, threads, num_envs, cfg, n_batches),
+        "updates_timed": n_batches * updates,
+        "frames_per_s": round(frames / collect_s, 1),
+        "updates_per_s": round(updates / update_s, 2),
+        "collect_s_per_1k_episodes": round(per_1k * collect_s, 2),
+        "update_s_per_1k_episodes": round(per_1k * update_s, 2),
+        "s_per_1k_episodes": round(per_1k * (collect_s + update_s), 2),
+        "end_to_end_frames_per_s": round(frames / (collect_s + update_s), 1),
     }
 
 
@@ -291,6 +364,9 @@ TABLE = (  # (column, title, format)
     ("achieved_gflops", "GFLOP/s", "{:>7.1f}"),
     ("of_gemm_peak", "of gemm peak", "{:>12.2f}"),
     ("s_per_1k_episodes", "s/1k episodes", "{:>13.1f}"),
+    ("num_envs", "envs", "{:>5d}"),
+    ("env_only_frames_per_s", "env-only frames/s", "{:>17,.0f}"),
+    ("end_to_end_frames_per_s", "end-to-end frames/s", "{:>19,.0f}"),
 )
 
 
@@ -364,6 +440,12 @@ def main(argv: Sequence[str] | None = None) -> list[dict[str, Any]]:
                 with warnings.catch_warnings():
                     # e.g. the parameter-less random policy
                     warnings.simplefilter("ignore", UserWarning)
+                    if get_algorithm(name).on_policy:
+                        rows.append(
+                            measure_on_policy_cell(name, n_uavs, threads, n_batches, args.seed)
+                        )
+                        print(text_table.row(TABLE, rows[-1]), flush=True)
+                        continue
                     row = measure_cell(
                         name,
                         n_uavs,
