@@ -14,6 +14,12 @@ list and then stacked (x2, each with next), a collected batch lives in the colle
 buffer, its output and the replay selection (x3, each with next). The replay buffer is
 counted only as far as the run can fill it: its storage is allocated lazily and pages
 become resident as they are written.
+
+Two realism axes add memory that grows with a field rather than with frames: the
+comms ring buffer (`envs.realism.empty_mailbox`, comm_delay + 1 slots of every UAV's
+reading and links, in every env; comm_delay=3000000 was estimated at 1.1 GiB and
+peaked at 10.7 GB before it was counted) and the obstacle terms (`[B, n, K]`
+distances and pushes to every one of K discs, every step).
 """
 
 from __future__ import annotations
@@ -32,6 +38,8 @@ EVAL_COPIES = 4  # steps listed then stacked, observation and next observation e
 COLLECT_COPIES = 6  # collector buffer, its output, the replay selection; obs and next each
 PAIRWISE_TEMPORARIES = 12  # [B, n, n] distances, offsets (x2), masks of the repulsion
 SAMPLE_COPIES = 4  # a sampled batch and the loss's views of it, obs and next obs
+RING_COPIES = 2  # the world's ring buffer and the copy post_readings writes each step
+OBSTACLE_TEMPORARIES = 12  # [B, n, K] offsets (x2), distances, directions (x2), weights...
 
 
 class ResourceError(ConfigValueError):
@@ -79,6 +87,7 @@ def estimate_memory(cfg: Any, copies: int = 1) -> MemoryEstimate:
             PAIRWISE_TEMPORARIES * FLOAT_BYTES * max(budget.num_envs, evaluated) * n * n
         ),
     }
+    parts.update(_realism_parts(env, budget, evaluated))
     if hasattr(algo, "buffer_episodes"):
         stored = min(algo.buffer_episodes * t_limit, budget.total_frames)
         label = f"replay buffer (min(algo.buffer_episodes x env.t_limit, budget.total_frames) = {stored} frames)"
@@ -92,6 +101,29 @@ def estimate_memory(cfg: Any, copies: int = 1) -> MemoryEstimate:
         parts = {f"{label} x {copies} seeds": size for label, size in parts.items()}
     parts["interpreter and libraries"] = BASE_BYTES
     return MemoryEstimate(frame_bytes=frame_bytes, obs_dim=obs_dim, parts=parts)
+
+
+def _realism_parts(env: Any, budget: Any, evaluated: int) -> dict[str, int]:
+    """The comms ring buffers of every env a run builds (training, evaluation, absolute
+    metric: all alive at its end) and the per-step obstacle terms of the largest one."""
+    from envs import realism
+
+    n, parts = env.n_uavs, {}
+    if realism.teammate_blocks(env):
+        # One slot: n readings of READING_SIZE floats, an n x n bool matrix of links.
+        slot = n * (realism.READING_SIZE * FLOAT_BYTES + n)
+        envs = budget.num_envs + budget.eval_episodes + getattr(budget, "absolute_episodes", 0)
+        label = (
+            f"comms ring buffers (env.comm_delay+1={env.comm_delay + 1} slots x "
+            f"{envs} envs of budget.num_envs, budget.eval_episodes and budget.absolute_episodes)"
+        )
+        parts[label] = RING_COPIES * envs * (env.comm_delay + 1) * slot
+    discs = realism.load_obstacles(env)
+    if discs is not None:
+        label = f"obstacle terms (env.obstacles_file: {len(discs)} discs x env.n_uavs x envs)"
+        envs = max(budget.num_envs, evaluated)
+        parts[label] = OBSTACLE_TEMPORARIES * FLOAT_BYTES * envs * n * len(discs)
+    return parts
 
 
 def available_memory(device: str = "cpu") -> int | None:
@@ -141,6 +173,8 @@ def check_memory(cfg: Any, copies: int = 1, available: int | None = None) -> Mem
     raise ResourceError(
         f"the run would need about {gib(estimate.total)} of memory but {cfg.device} has "
         f"{gib(room)} available: {per_frame}; {parts}. Reduce env.n_uavs, budget.num_envs, "
-        "budget.eval_episodes, budget.absolute_episodes or algo.buffer_episodes, or use env.obs=local (observations "
-        "of 5 values)" + (f", or train fewer than {copies} seeds at once" if copies > 1 else "")
+        "budget.eval_episodes, budget.absolute_episodes, algo.buffer_episodes, env.comm_delay "
+        "or the discs of env.obstacles_file, or use env.obs=local (observations of 5 values, "
+        "no comms ring buffer)"
+        + (f", or train fewer than {copies} seeds at once" if copies > 1 else "")
     )

@@ -34,6 +34,12 @@ DEFAULT_TARGETS_FILE = "paper_targets.csv"
 # step is resolved to a part in two thousand). On a far larger map every displacement
 # rounds away (width 1e9: each move becomes 0.0) and the run computes nonsense.
 POSITION_RESOLUTION = 2.0**13
+# Wind and gusts are bounded by this factor times the UAV's speed. Up to it a wind may
+# exceed the UAV (a drift the policy must plan around, as SPEC §8.3 studies); past it the
+# UAV's own flight is a minor term of every step and the run measures the wind, not the
+# search. It also keeps float32 positions meaningful: wind_speed=1e9 rounded UAVs onto
+# each other and counted 141 "collisions" per episode that never happened.
+WIND_FACTOR = 2.0
 
 
 class ConfigError(ValueError):
@@ -195,13 +201,31 @@ class EnvConfig:
         _require_in(
             "false_alarm_prob", self.false_alarm_prob, 0.0, 1.0, "in [0, 1)", high_open=True
         )
+        strongest = WIND_FACTOR * self.speed
         for name in ("wind_speed", "wind_gust"):
-            _require(name, getattr(self, name), strictly_positive=False)
+            value = getattr(self, name)
+            _require(name, value, strictly_positive=False)
+            if value > strongest:
+                raise ConfigError(
+                    f"{name} must be in [0, {WIND_FACTOR:g} x speed] = [0, {strongest:g}] for "
+                    f"speed={self.speed:g}, got {value!r}: a stronger drift outweighs the UAV's "
+                    "own flight, so the run measures the wind rather than the search (and far "
+                    "larger values round float32 positions onto each other)"
+                )
         if self.comm_range is not None:
             _require("comm_range", self.comm_range, strictly_positive=False)
         delay = self.comm_delay
         if not isinstance(delay, int) or isinstance(delay, bool) or delay < 0:
             raise ConfigError(f"comm_delay must be an integer >= 0 (steps), got {delay!r}")
+        # The last observation acted on is made at step t_limit - 1: a reading delayed by
+        # t_limit or more never reaches a teammate, yet its ring buffer of comm_delay + 1
+        # slots per env is allocated and copied at every step.
+        if delay >= self.t_limit:
+            raise ConfigError(
+                f"comm_delay must be in [0, t_limit - 1] = [0, {self.t_limit - 1}] steps for "
+                f"t_limit={self.t_limit}, got {delay!r}: a reading delayed by t_limit or more "
+                "never arrives within an episode"
+            )
         direction = self.wind_direction
         if direction is not None and (
             not isinstance(direction, int | float)

@@ -30,6 +30,10 @@ import torch
 from envs.config import ConfigError, EnvConfig
 
 READING_SIZE = 5
+MAX_DISCS = 10_000
+"""Rows an obstacles file may hold. Every step measures every UAV against every disc
+(`[B, n, K]` temporaries, `conf.resources`), so the cost of a step grows with the disc
+count: a 2M-disc file was accepted and ran for minutes. A map needs far fewer discs."""
 BLOCK_SIZE = READING_SIZE + 1  # a delivered teammate reading and its received flag
 
 
@@ -239,7 +243,14 @@ def wind_displacement(
 # -- §8.4 obstacles -------------------------------------------------------------------
 def parse_obstacles(text: str, *, source: str, width: float, height: float) -> torch.Tensor:
     """Discs `[K, 3]` (x, y, radius) from a CSV with header x,y,radius; errors name the row."""
-    rows = list(csv.reader(line for line in text.splitlines() if line.strip()))
+    lines = [line for line in text.splitlines() if line.strip()]
+    if len(lines) - 1 > MAX_DISCS:
+        raise ConfigError(
+            f"obstacles_file {source!r}: {len(lines) - 1} disc rows, at most {MAX_DISCS} allowed "
+            "(every step measures every UAV against every disc, so its cost grows with the "
+            "disc count); merge or drop discs"
+        )
+    rows = list(csv.reader(lines))
     expected = ["x", "y", "radius"]
     if not rows or [cell.strip().lower() for cell in rows[0]] != expected:
         raise ConfigError(f"obstacles_file {source!r}: the header must be {','.join(expected)}")
