@@ -179,3 +179,94 @@ def test_the_preemption_signal_follows_submitits_variable(monkeypatch):
     monkeypatch.setenv("SUBMITIT_PREEMPT_SIGNAL", "NOPE")
     with pytest.raises(ValueError, match="NOPE"):
         preemption_signals()
+
+
+# A run whose first evaluation is slow (it waits for the file "go"), in its own process:
+# signals must reach a process whose main thread is busy, as a huge config's is.
+SLOW_FIRST_EVALUATION = """
+import sys, time
+from pathlib import Path
+import algos.training.cell as cell_module
+import algos.training.preemption as preemption
+import algos.training.trainer as trainer
+from tests.conftest import compose_config
+
+run, flags = Path(sys.argv[1]), Path(sys.argv[2])
+real_handle, real_evaluate = preemption.PreemptionGuard._handle, cell_module.evaluate
+real_collect, handled = cell_module.Cell.collect, []
+
+def handle(self, signum, frame):
+    real_handle(self, signum, frame)
+    handled.append(signum)
+    (flags / f"handled{len(handled)}").touch()
+
+def slow_evaluate(*args, **kwargs):
+    (flags / "evaluating").touch()
+    while not (flags / "go").exists():
+        time.sleep(0.01)
+    return real_evaluate(*args, **kwargs)
+
+def collect(self):
+    (flags / "collected").touch()
+    return real_collect(self)
+
+preemption.PreemptionGuard._handle = handle
+cell_module.evaluate, cell_module.Cell.collect = slow_evaluate, collect
+try:
+    trainer.train(compose_config("algo=random", "budget=smoke", "threads=1"), run)
+except preemption.Preempted as error:
+    print(error)
+    sys.exit(3)
+"""
+
+
+def start_slow_run(tmp_path: Path) -> tuple[subprocess.Popen, Path, Path]:
+    run, flags = tmp_path / "run", tmp_path / "flags"
+    flags.mkdir(exist_ok=True)
+    command = [sys.executable, "-c", SLOW_FIRST_EVALUATION, str(run), str(flags)]
+    process = subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                               text=True)  # fmt: skip
+    wait_for(flags / "evaluating", process)
+    return process, run, flags
+
+
+def wait_for(path: Path, process: subprocess.Popen) -> None:
+    deadline = time.monotonic() + 240  # a hang guard, not a timing assertion
+    while not path.exists():
+        assert process.poll() is None, process.communicate()[1][-2000:]
+        assert time.monotonic() < deadline, f"no {path.name} within 240 s"
+        time.sleep(0.01)
+
+
+def test_a_signal_during_the_first_evaluation_stops_before_the_first_batch(tmp_path):
+    process, run, flags = start_slow_run(tmp_path)
+    try:
+        process.send_signal(signal.SIGTERM)
+        wait_for(flags / "handled1", process)
+        (flags / "go").touch()  # the evaluation ends; the run must not go on to a batch
+        stdout, stderr = process.communicate(timeout=240)
+    finally:
+        process.kill()
+    assert process.returncode == 3, stderr[-2000:]
+    assert "SIGTERM received: stopped before the first batch" in stdout
+    assert not (flags / "collected").exists()
+    assert not (run / "checkpoint.pt").exists() and not (run / "summary.json").exists()
+
+
+def test_a_second_signal_stops_a_phase_that_never_ends_and_the_rerun_finishes(tmp_path):
+    process, run, flags = start_slow_run(tmp_path)
+    try:
+        process.send_signal(signal.SIGTERM)
+        wait_for(flags / "handled1", process)
+        process.send_signal(signal.SIGTERM)  # "go" never comes: only the signal ends it
+        stdout, stderr = process.communicate(timeout=240)
+    finally:
+        process.kill()
+    assert process.returncode == 3, stderr[-2000:]
+    assert "a second signal stops at once, without a checkpoint" in stdout
+    assert not (flags / "collected").exists() and not (run / "checkpoint.pt").exists()
+    (flags / "go").touch()  # the same run, unsignalled: the folder (and its lock) are free
+    again = subprocess.run([sys.executable, "-c", SLOW_FIRST_EVALUATION, str(run), str(flags)],
+                           cwd=ROOT, capture_output=True, text=True, timeout=300)  # fmt: skip
+    assert again.returncode == 0, again.stderr[-2000:]
+    assert json.loads((run / "summary.json").read_text())["status"] == "finished"

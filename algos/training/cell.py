@@ -86,6 +86,7 @@ class Cell:
         elif problem is not None:
             print(f"[incomplete] {self.run.path}: {problem}; the run is resumed (or re-trained)")
         self._rng_state: dict[str, torch.Tensor] = {}
+        self.bar = self.collector = None  # built by start()
 
     def release(self) -> None:
         """Let another process train this folder (idempotent)."""
@@ -114,7 +115,11 @@ class Cell:
             self._set_rng(outer)
 
     # -- build, resume, first evaluation -------------------------------------------------
-    def start(self) -> None:
+    def start(self, guard: PreemptionGuard | None = None) -> bool:
+        """Build (or resume) the cell and run its first evaluation; False if `guard` got a
+        signal first. Building a large config takes minutes: the signal is checked between
+        its phases (training env, evaluation env, first evaluation) and the cell is left
+        half built, with nothing written since its last checkpoint, for the trainer to stop."""
         cfg, device = self.cfg, self.device
         if cfg.threads > 0:
             torch.set_num_threads(cfg.threads)
@@ -132,7 +137,9 @@ class Cell:
         self._rng_state = self._get_rng()
         self._set_rng(outer)
         with self.rng():
-            self._build(cfg, device)
+            built = self._build(cfg, device, guard)
+        if not built:
+            return False
         collected = self.n_batches * self.frames_per_batch
         if collected != cfg.budget.total_frames and self.state.frames == 0:
             print(
@@ -147,17 +154,22 @@ class Cell:
             disable=not cfg.progress,
             desc=f"{cfg.algo.name} n={cfg.env.n_uavs} s={cfg.seed}",
         )
+        return True
 
-    def _build(self, cfg: TrainConfig, device) -> None:
+    def _build(self, cfg: TrainConfig, device, guard: PreemptionGuard | None) -> bool:
         budget, t_limit = cfg.budget, cfg.env.t_limit
         # -- components --------------------------------------------------------------------
         self.base_env = make_env(cfg, budget.num_envs, cfg.seed, device)
         self.algo = algo = get_algorithm(cfg.algo.name)(cfg.algo, self.base_env)
         env = with_transforms(self.base_env, algo, cfg.compile_env)
+        if guard is not None and guard.requested:
+            return False
         self.eval_seed = cfg.seed + EVAL_SEED_OFFSET
         self.eval_env = with_transforms(
             make_env(cfg, budget.eval_episodes, self.eval_seed, device), algo, cfg.compile_env
         )
+        if guard is not None and guard.requested:
+            return False
         self.actor, self.exploration, policy = make_policy(algo, device)
         # -- collector: every batch is num_envs fresh, whole episodes ----------------------
         self.frames_per_batch = budget.num_envs * t_limit
@@ -194,8 +206,11 @@ class Cell:
         self.checkpoint_every = budget.checkpoint_every or budget.eval_every
         self.next_checkpoint = self.state.frames + self.checkpoint_every
         self.checkpointed_at = None  # the frame of the last checkpoint this process wrote
+        if guard is not None and guard.requested:
+            return False
         if not self.state.eval_rows:
             self._evaluate()
+        return True
 
     # -- one batch: collect, (updates by the caller), record ---------------------------------
     def collect(self) -> None:
@@ -311,8 +326,10 @@ class Cell:
 
     # -- the end ---------------------------------------------------------------------------
     def close(self) -> None:
-        self.bar.close()
-        self.collector.shutdown()
+        if self.bar is not None:  # None: start() stopped before building it
+            self.bar.close()
+        if self.collector is not None:
+            self.collector.shutdown()
 
     def finish(self) -> dict[str, Any]:
         """Close, write the summary (and the logger's video); return the summary.

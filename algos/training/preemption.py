@@ -11,6 +11,11 @@ batch, saves its checkpoint (evaluation and training rows included) and calls
 then requeues and exits), then raises `Preempted` if the previous handler returned or
 there was none. A signal that arrives after the last check, once the run has finished,
 is re-raised on exit with the previous handlers in place, so it is never lost.
+
+Waiting for a boundary can take long: a huge config spends minutes building its envs,
+in its first evaluation or in one batch. So the trainer also checks the flag between
+the phases that build a cell, and a second signal stops the run at once (`Preempted`
+raised from the handler, no checkpoint: the rerun resumes from the last one, exactly).
 """
 
 from __future__ import annotations
@@ -57,9 +62,17 @@ class PreemptionGuard:
         return self.received is not None
 
     def _handle(self, signum: int, frame: FrameType | None) -> None:
-        # Only a flag: the trainer acts at a batch boundary, where its state is consistent.
+        # The first signal is only a flag: the trainer acts at a batch boundary, where its
+        # state is consistent. A second one means "now" (a batch of a huge config can take
+        # minutes): stopping mid-batch loses only what the last checkpoint does not hold,
+        # and resuming from that checkpoint is as exact as after a kill.
         if self.received is None:
             self.received = signal.Signals(signum)
+            return
+        self.received = signal.Signals(signum)
+        self.stop(
+            "a second signal stops at once, without a checkpoint; rerun to resume from the last one"
+        )
 
     def __enter__(self) -> PreemptionGuard:
         if threading.current_thread() is threading.main_thread():

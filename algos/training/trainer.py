@@ -57,7 +57,8 @@ def train_seeds(cfg: TrainConfig, run_paths: dict[int, Any]) -> dict[int, dict[s
                     summaries[seed] = cell.finished
                 else:
                     cells[seed] = cell
-                    cell.start()
+                    if not cell.start(guard) or guard.requested:
+                        _stop_before_training(cells, guard)
             if len({cell.state.batches for cell in cells.values()}) > 1:
                 print("[seeds] resumed seeds are at different points: training them one by one")
                 for seed, cell in cells.items():
@@ -117,6 +118,16 @@ def _train_side_by_side(
             summaries[seed] = cell.finish()
     if failures:
         raise DivergenceError("; ".join(failures))
+
+
+def _stop_before_training(cells: dict[int, Cell], guard: PreemptionGuard) -> None:
+    """A signal while cells were built or evaluated first: stop before any batch. Nothing
+    was trained since the cells' last checkpoints (if any), so none is written: the rerun
+    builds them again and goes on exactly as an uninterrupted run would."""
+    for cell in cells.values():
+        cell.close()
+    where = ", ".join(str(cell.run.path) for cell in cells.values())
+    guard.stop(f"stopped before the first batch in {where}; rerun to resume")
 
 
 def _stack(cells: list[Cell]) -> StackedUpdate | None:
