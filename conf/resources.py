@@ -38,7 +38,9 @@ EVAL_COPIES = 4  # steps listed then stacked, observation and next observation e
 COLLECT_COPIES = 6  # collector buffer, its output, the replay selection; obs and next each
 PAIRWISE_TEMPORARIES = 12  # [B, n, n] distances, offsets (x2), masks of the repulsion
 SAMPLE_COPIES = 4  # a sampled batch and the loss's views of it, obs and next obs
-RING_COPIES = 2  # the world's ring buffer and the copy post_readings writes each step
+# The world's ring buffer, the copy post_readings writes each step, and a partial reset's
+# index_copy: 16 envs with comm_delay=200000 peaked at 2.2 buffers over plain steps.
+RING_COPIES = 3
 OBSTACLE_TEMPORARIES = 12  # [B, n, K] offsets (x2), distances, directions (x2), weights...
 
 

@@ -77,9 +77,10 @@ def test_the_estimate_counts_the_comms_ring_buffer():
 
     # Default budget: 16 training + 20 evaluation + 200 absolute-metric envs, all alive at
     # a run's end. Each holds comm_delay + 1 slots of 3 readings (5 float32 = 20 bytes)
-    # and a 3 x 3 bool link matrix, twice (the buffer and the copy a step writes).
+    # and a 3 x 3 bool link matrix, three times (the buffer, the copy a step writes, a
+    # partial reset's copy).
     per_slot = 3 * 20 + 3 * 3
-    assert total(12) - total(2) == 2 * (16 + 20 + 200) * (12 - 2) * per_slot
+    assert total(12) - total(2) == 3 * (16 + 20 + 200) * (12 - 2) * per_slot
     # obs=local has no teammate blocks, so no ring buffer is allocated or counted.
     local = ("algo=dqn", "env=comms", "env.obs=local")
     assert estimate_memory(compose_config(*local, "env.comm_delay=12")).total == (
