@@ -41,7 +41,9 @@ SAMPLE_COPIES = 4  # a sampled batch and the loss's views of it, obs and next ob
 # The world's ring buffer, the copy post_readings writes each step, and a partial reset's
 # index_copy: 16 envs with comm_delay=200000 peaked at 2.2 buffers over plain steps.
 RING_COPIES = 3
-OBSTACLE_TEMPORARIES = 12  # [B, n, K] offsets (x2), distances, directions (x2), weights...
+# [B, n, K] offsets (x2), distances, directions (x2), weights...: 200 envs x 3 UAVs x
+# 10000 discs measured 201 MiB above the reset's peak, against 275 MiB counted.
+OBSTACLE_TEMPORARIES = 12
 
 
 class ResourceError(ConfigValueError):
