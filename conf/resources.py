@@ -67,6 +67,16 @@ def gib(n_bytes: float) -> str:
     return f"{n_bytes / 2**30:.1f} GiB" if n_bytes >= 2**30 else f"{n_bytes / 2**20:.0f} MiB"
 
 
+def collection_envs(cfg: Any) -> int:
+    """Envs a batch collects side by side: `budget.num_envs`, or an on-policy learner's
+    own `algo.num_envs` (hundreds: SPEC §10), capped so that one batch never holds more
+    frames than the whole budget (`budget=smoke`'s 1,600 frames are one batch of 32 envs:
+    every learner still collects exactly the budget's frames)."""
+    if not hasattr(cfg.algo, "num_envs"):
+        return cfg.budget.num_envs
+    return max(min(cfg.algo.num_envs, cfg.budget.total_frames // cfg.env.t_limit), 1)
+
+
 def estimate_memory(cfg: Any, copies: int = 1) -> MemoryEstimate:
     """The peak memory of `copies` runs of `cfg` (a `TrainConfig`) side by side."""
     from envs.dynamics import observation_dim  # torch only when a config is checked
@@ -81,14 +91,16 @@ def estimate_memory(cfg: Any, copies: int = 1) -> MemoryEstimate:
     per_frame = n * (obs_dim + 8 + hidden) + 4 * n + 3 * n_targets
     frame_bytes = FLOAT_BYTES * per_frame
     evaluated = max(budget.eval_episodes, getattr(budget, "absolute_episodes", 0))
+    collected = collection_envs(cfg)
+    envs_field = "algo.num_envs" if hasattr(algo, "num_envs") else "budget.num_envs"
     parts = {
         f"evaluation (max(budget.eval_episodes, budget.absolute_episodes)={evaluated} x "
         f"env.t_limit={t_limit} frames)": EVAL_COPIES * evaluated * t_limit * frame_bytes,
-        f"collection (budget.num_envs={budget.num_envs} x env.t_limit={t_limit} frames)": (
-            COLLECT_COPIES * budget.num_envs * t_limit * frame_bytes
+        f"collection ({envs_field}={collected} x env.t_limit={t_limit} frames)": (
+            COLLECT_COPIES * collected * t_limit * frame_bytes
         ),
-        f"pairwise terms (budget.num_envs x env.n_uavs={n} squared)": (
-            PAIRWISE_TEMPORARIES * FLOAT_BYTES * max(budget.num_envs, evaluated) * n * n
+        f"pairwise terms ({envs_field} x env.n_uavs={n} squared)": (
+            PAIRWISE_TEMPORARIES * FLOAT_BYTES * max(collected, evaluated) * n * n
         ),
     }
     parts.update(_realism_parts(env, budget, evaluated))

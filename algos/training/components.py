@@ -26,6 +26,7 @@ from torchrl.envs import Compose, EnvBase, TransformedEnv
 from algos.base import Algorithm, LearnerConfig
 from algos.losses import Batch, batch_tensors
 from algos.training.stacked import StackedUpdate
+from conf.resources import collection_envs as collection_envs  # re-exported for the loop
 from envs import UAVSearchEnv
 from envs.uav_search import INDUCTOR_OPTIONS
 
@@ -51,16 +52,6 @@ def resolve_device(name: str) -> torch.device:
     if device.type not in ("cpu", "cuda"):
         raise ValueError(f"device must be cpu, cuda or cuda:N, got {name!r}")
     return device
-
-
-def collection_envs(cfg) -> int:
-    """Envs a batch collects side by side: `budget.num_envs`, or an on-policy learner's
-    own `algo.num_envs` (hundreds: SPEC §10), capped so that one batch never holds more
-    frames than the whole budget (`budget=smoke`'s 1,600 frames are one batch of 32 envs:
-    every learner still collects exactly the budget's frames)."""
-    if not hasattr(cfg.algo, "num_envs"):
-        return cfg.budget.num_envs
-    return max(min(cfg.algo.num_envs, cfg.budget.total_frames // cfg.env.t_limit), 1)
 
 
 def make_env(cfg, num_envs: int, seed: int, device) -> UAVSearchEnv:
