@@ -29,7 +29,7 @@ from algos.training.evaluation import (
     episode_stats,
     greedy_rollout,
 )
-from algos.training.run_folder import RunFolder
+from algos.training.run_folder import CorruptRunFolder, RunFolder
 from conf.run_identity import fingerprint
 from conf.schema import BudgetConfig, LoggerConfig, TrainConfig, register_configs
 from envs.animation import EpisodeTrace, trace_from_states
@@ -182,6 +182,8 @@ def load_run(run_dir: str | Path, device: str | None = None) -> ReplayPolicy:
         )
     try:
         checkpoint = run.load_checkpoint()
+    except CorruptRunFolder as error:  # already one line naming the file (nothing ran)
+        raise ReplayError(str(error)) from None
     except Exception as error:  # truncated or foreign file: torch raises many kinds
         raise ReplayError(f"{run.checkpoint} cannot be loaded: {error}") from None
     weights = checkpoint.get("loss") if isinstance(checkpoint, dict) else None

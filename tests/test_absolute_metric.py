@@ -49,7 +49,7 @@ def test_best_policy_is_the_first_best_evaluation(tmp_path: Path) -> None:
     rows = pd.read_csv(run_dir / "eval.csv")
     keys = list(zip(rows["targets_found"], rows["episode_reward"], strict=True))
     first_best = rows["frames"][keys.index(max(keys))]
-    saved = torch.load(run_dir / "best_policy.pt", weights_only=False)
+    saved = torch.load(run_dir / "best_policy.pt", weights_only=True)
     assert saved["frames"] == first_best
 
 
@@ -94,7 +94,7 @@ def test_a_run_measures_its_absolute_metric_at_its_end_and_the_report_needs_no_c
         assert summary["absolute"]["episodes"] == 40
     run_dir = sweep / "paper" / "dqn" / "n3" / "seed0"
     summary = json.loads((run_dir / "summary.json").read_text())
-    best = torch.load(run_dir / "best_policy.pt", weights_only=False)
+    best = torch.load(run_dir / "best_policy.pt", weights_only=True)
     assert summary["absolute"]["policy_frames"] == best["frames"]
     again = absolute_metric.measure(run_dir, 2)  # 2 x 20 evaluation episodes = 40
     assert {m: summary["absolute"][m] for m in again} == pytest.approx(again, abs=0)

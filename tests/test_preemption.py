@@ -118,8 +118,8 @@ def test_preempted_run_in_process_resumes_to_the_uninterrupted_result(tmp_path, 
         assert [{k: v for k, v in r.items() if k not in drop} for r in ours] == [
             {k: v for k, v in r.items() if k not in drop} for r in theirs
         ], name
-    ref_state = torch.load(tmp_path / "reference" / "checkpoint.pt", weights_only=False)
-    new_state = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)
+    ref_state = torch.load(tmp_path / "reference" / "checkpoint.pt", weights_only=True)
+    new_state = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=True)
     for key, value in ref_state["loss"].items():
         torch.testing.assert_close(new_state["loss"][key], value, rtol=0, atol=0)
 

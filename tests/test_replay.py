@@ -65,7 +65,7 @@ def direct_found(run: Path) -> list[int]:
     env = components.with_transforms(base, algo)
     actor, _, _ = components.make_policy(algo, "cpu")
     loss = algo.make_loss(actor)
-    loss.load_state_dict(torch.load(run / "checkpoint.pt", weights_only=False)["loss"])
+    loss.load_state_dict(torch.load(run / "checkpoint.pt", weights_only=True)["loss"])
     assert evaluate(actor, env, seed, cfg.env.t_limit)["targets_found"] == pytest.approx(
         final_eval(run)
     )

@@ -49,7 +49,7 @@ def assert_same_run(ours: Path, reference: Path) -> None:
     for key in UNTIMED_SUMMARY:
         mine.pop(key), theirs.pop(key)
     assert mine == theirs
-    new, old = (torch.load(d / "checkpoint.pt", weights_only=False) for d in (ours, reference))
+    new, old = (torch.load(d / "checkpoint.pt", weights_only=True) for d in (ours, reference))
     for key, value in old["loss"].items():
         torch.testing.assert_close(new["loss"][key], value, rtol=0, atol=0)
     untimed = [

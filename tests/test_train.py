@@ -121,8 +121,8 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(algo, tmp_path, mon
         read_csv(tmp_path / "reference" / "eval.csv")
     )
     assert resumed["final"] == reference["final"]
-    ref_state = torch.load(tmp_path / "reference" / "checkpoint.pt", weights_only=False)
-    new_state = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=False)
+    ref_state = torch.load(tmp_path / "reference" / "checkpoint.pt", weights_only=True)
+    new_state = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=True)
     for key, value in ref_state["loss"].items():
         torch.testing.assert_close(new_state["loss"][key], value, rtol=0, atol=0)
 

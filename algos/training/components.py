@@ -11,7 +11,7 @@ import math
 from typing import Any
 
 import torch
-from tensordict import TensorDictBase
+from tensordict import TensorDict, TensorDictBase, is_tensor_collection
 from tensordict.nn import TensorDictSequential
 from torchrl.collectors import Collector
 from torchrl.data import (
@@ -139,16 +139,37 @@ def make_learner(cfg, algo: Algorithm, actor, device) -> tuple[Any, Any, Any]:
 
 def buffer_snapshot(buffer: ReplayBuffer | None) -> dict[str, Any] | None:
     """The filled part of the buffer and its write cursor (state_dict() would save the
-    whole preallocated storage: hundreds of MB for a mostly empty buffer)."""
+    whole preallocated storage: hundreds of MB for a mostly empty buffer), as tensors and
+    plain types: a checkpoint must load with `torch.load(weights_only=True)`, which runs
+    nothing from the file (a pickled TensorDict needs allowlisted classes instead)."""
     if buffer is None or len(buffer) == 0:
         return None
-    return {"data": buffer.storage[: len(buffer)].clone(), "writer": buffer.writer.state_dict()}
+    data = buffer.storage[: len(buffer)].clone()
+    return {"data": plain_tensordict(data), "writer": buffer.writer.state_dict()}
 
 
 def buffer_restore(buffer: ReplayBuffer | None, snapshot: dict[str, Any] | None) -> None:
     if buffer is not None and snapshot is not None:
-        buffer.extend(snapshot["data"])
+        buffer.extend(tensordict_from_plain(snapshot["data"]))
         buffer.writer.load_state_dict(snapshot["writer"])
+
+
+def plain_tensordict(data: TensorDictBase) -> dict[str, Any]:
+    """`data` as nested dicts of tensors in its key order, with every level's batch size
+    (`to_dict` drops the nested ones, e.g. the agents' [B, n]); inverted by
+    `tensordict_from_plain`."""
+    fields = {
+        key: plain_tensordict(value) if is_tensor_collection(value) else value
+        for key, value in data.items()
+    }
+    return {"batch_size": list(data.batch_size), "fields": fields}
+
+
+def tensordict_from_plain(plain: dict[str, Any]) -> TensorDict:
+    data = TensorDict({}, batch_size=plain["batch_size"])
+    for key, value in plain["fields"].items():
+        data.set(key, tensordict_from_plain(value) if isinstance(value, dict) else value)
+    return data
 
 
 def epsilon_at(frames: int, cfg) -> float:

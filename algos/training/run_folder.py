@@ -283,18 +283,73 @@ class RunFolder(run_format.RunPaths):
         """best_policy.pt ({"frames", "loss"}), or None if the run has none."""
         if not self.best_policy.is_file():
             return None
-        return torch.load(self.best_policy, map_location="cpu", weights_only=False)
+        return load_torch_file(
+            self.best_policy,
+            "delete it and rerun the report: the absolute metric then re-evaluates "
+            "checkpoint.pt (the final policy) instead",
+        )
 
     def load_checkpoint(self) -> dict[str, Any] | None:
         if not self.checkpoint.is_file():
             return None
-        try:
-            return torch.load(self.checkpoint, map_location="cpu", weights_only=False)
-        except (RuntimeError, EOFError, OSError, pickle.UnpicklingError, zipfile.BadZipFile) as e:
-            raise CorruptRunFolder(
-                f"{self.checkpoint} cannot be read ({type(e).__name__}: {e}); delete it and "
-                "rerun to re-train the run from the start"
-            ) from e
+        return load_torch_file(self.checkpoint, "delete it and rerun to re-train the run")
+
+
+PLAIN_TYPES = (torch.Tensor, int, float, str, bool, type(None))
+
+
+def load_torch_file(path: Path, remedy: str) -> dict[str, Any]:
+    """A run folder's .pt file, loaded so that nothing in it can run.
+
+    Run folders are shared, and a full unpickler runs any code a crafted file names, so
+    `weights_only=True`: only tensors and plain containers are rebuilt, anything else is
+    refused before it is called. The trainer writes nothing else (the replay buffer too
+    is stored as plain dicts, `components.buffer_snapshot`); checkpoints of older
+    versions, which pickled a TensorDict, are refused like a foreign file. Every refusal
+    is `CorruptRunFolder`: one line naming the file and `remedy`.
+    """
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except pickle.UnpicklingError as error:
+        refused = re.search(r"Unsupported global: GLOBAL (\S+)", str(error))
+        if refused is None:  # not a pickle the safe loader can parse: a damaged file
+            raise CorruptRunFolder(f"{path} cannot be read (not a torch file); {remedy}") from None
+        raise CorruptRunFolder(
+            f"{path} holds objects other than tensors and plain values (refused: "
+            f"{refused.group(1)}), so it was not loaded and nothing in it ran: it was "
+            f"written by an older version of this suite, or crafted; {remedy}"
+        ) from None
+    except (RuntimeError, EOFError, OSError, zipfile.BadZipFile, ValueError) as error:
+        raise CorruptRunFolder(
+            f"{path} cannot be read ({type(error).__name__}: {_first_line(error)}); {remedy}"
+        ) from None
+    foreign = _foreign_type(state)
+    if not isinstance(state, dict) or foreign is not None:
+        found = foreign or type(state).__name__
+        raise CorruptRunFolder(
+            f"{path} holds a {found}, not the tensors and plain values this suite writes: it "
+            f"was written by an older version or by something else; {remedy}"
+        )
+    return state
+
+
+def _foreign_type(value: Any) -> str | None:
+    """The qualified name of the first value in `value` that is no tensor, plain scalar or
+    plain container (an allowlisted class such as TensorDict passes the safe loader)."""
+    if isinstance(value, dict | list | tuple):
+        items = value.values() if isinstance(value, dict) else value
+        keys = value.keys() if isinstance(value, dict) else ()
+        for item in (*keys, *items):
+            if (found := _foreign_type(item)) is not None:
+                return found
+        return None
+    if isinstance(value, PLAIN_TYPES):
+        return None
+    return f"{type(value).__module__}.{type(value).__qualname__}"
+
+
+def _first_line(error: Exception) -> str:
+    return next((line.strip() for line in str(error).splitlines() if line.strip()), "")
 
 
 def csv_frames(path: Path) -> list[int] | None:

@@ -26,7 +26,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-from algos.training.run_folder import METRICS, atomic_write_text
+from algos.training.run_folder import METRICS, atomic_write_text, load_torch_file
 from benchmarks.report.sweep_runs import CorruptRunError, FinishedRun, RunKey
 
 EPISODES_FACTOR = 10
@@ -71,7 +71,10 @@ def measure(
     from algos.training.evaluation import evaluate
 
     cfg = load_config(run_dir)
-    checkpoint = torch.load(policy_file(run_dir), map_location="cpu", weights_only=False)
+    # Safely (weights_only): a shared run folder's file runs nothing (`load_torch_file`).
+    checkpoint = load_torch_file(
+        policy_file(run_dir), "delete the run folder from the report's input, or re-train it"
+    )
     device = torch.device("cpu")
     torch.manual_seed(cfg.seed)  # network initialisation: overwritten by the checkpoint
     seed = cfg.seed + seed_offset
