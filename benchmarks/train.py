@@ -10,8 +10,9 @@ is skipped on re-launch and an interrupted one resumes from its checkpoint. `see
 trains several seeds side by side in one job (`algos.training.trainer.train_seeds`: one vmapped
 update for all of them), into sibling seed<s> folders that single runs would write.
 
-A refused config (a bad value, a run folder of another config, a corrupt or busy run
-folder, more memory than the machine has) ends a single run with exit status 2 and the
+A refused config (a bad value or input file, a run folder of another config, a corrupt
+or busy run folder, more memory than the machine has, an out_dir that cannot be written)
+ends a single run with exit status 2 and the
 one-line error; most are caught by `${checked:}` before Hydra creates any folder
 (`conf/config.yaml`). In a multirun the error is Hydra's to report, per job.
 `HYDRA_FULL_ERROR=1` shows the full trace.
@@ -41,10 +42,12 @@ register_configs(ALGORITHMS)
 @hydra.main(version_base="1.3", config_path="../conf", config_name="config")
 def main(cfg: DictConfig) -> float:
     from algos.training.run_folder import CorruptRunFolder, RunConfigMismatch, RunFolderBusy
+    from conf.run_format import WriteError
 
+    refused = (ConfigError, ConfigValueError, RunConfigMismatch, CorruptRunFolder, RunFolderBusy)
     try:
         return run_job(cfg)
-    except (ConfigError, ConfigValueError, RunConfigMismatch, CorruptRunFolder, RunFolderBusy) as e:
+    except (*refused, WriteError) as e:  # WriteError: a read-only or full disk mid-run
         if HydraConfig.get().mode == RunMode.MULTIRUN:
             raise
         refuse(e)

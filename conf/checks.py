@@ -112,6 +112,26 @@ def check_fields(config: Any, prefix: str, rules: Mapping[str, Rule]) -> None:
             raise ConfigValueError(f"{label} must be {rule.describe()}, got {value!r}")
 
 
+def check_writable(field: str, folder: str) -> None:
+    """ConfigValueError unless `folder` (a config's `field`) can be created and written:
+    its nearest existing ancestor must be a writable folder. Checked before Hydra makes
+    the run's folder, whose failure would be a traceback."""
+    import os
+    from pathlib import Path
+
+    path = Path(folder).expanduser().absolute()
+    ancestor = next(p for p in (path, *path.parents) if p.exists())
+    if not ancestor.is_dir():
+        raise ConfigValueError(
+            f"{field}={folder!r} cannot hold run folders: {ancestor} is a file, not a folder"
+        )
+    if not os.access(ancestor, os.W_OK):
+        raise ConfigValueError(
+            f"{field}={folder!r} cannot hold run folders: {ancestor} is not writable "
+            "(a read-only disk or folder); use another out_dir"
+        )
+
+
 def refuse(error: Exception) -> None:
     """End the program on a refused config: the one-line error on stderr and exit status
     2, no traceback under it. `HYDRA_FULL_ERROR=1` re-raises it for the full trace."""

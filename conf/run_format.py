@@ -33,18 +33,38 @@ TRAIN_COLUMNS = (
 vmap or loop; empty for non-learners, BenchMARL and rows written before it existed)."""
 
 
+class WriteError(OSError):
+    """A run-folder file could not be written (a read-only or full disk, a path through a
+    file): one line naming the file and the OS error, which the CLIs print with exit 2."""
+
+    def __str__(self) -> str:  # OSError's own would be "[Errno 28] ...: '<file>'"
+        return (
+            f"cannot write {self.filename}: {self.strerror}; make room or write access on "
+            "that disk, or use another out_dir"
+        )
+
+
+def unwritable(path: Path, error: OSError) -> WriteError:
+    """`error` of writing `path` as a `WriteError` (its errno kept)."""
+    return WriteError(error.errno, error.strerror or str(error), str(path))
+
+
 def atomic_write_bytes(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    tmp = None
     try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
         with os.fdopen(fd, "wb") as handle:
             handle.write(data)
             handle.flush()
             os.fsync(handle.fileno())
         os.chmod(tmp, 0o644)  # mkstemp creates 0600; results are meant to be shared
         os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+    except BaseException as error:
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        if isinstance(error, OSError) and not isinstance(error, WriteError):
+            raise unwritable(path, error) from error
         raise
 
 

@@ -71,7 +71,18 @@ def file_digest(path: str | Path) -> str:
 
 def input_digests(files: Mapping[str, str]) -> dict[str, str]:
     """{dotted config key: digest} for every named file ({"env.targets_file": path})."""
-    return {key: file_digest(path) for key, path in sorted(files.items()) if path}
+    from envs.config import ConfigError  # lazily: envs imports torch
+
+    digests = {}
+    for key, path in sorted(files.items()):
+        if not path:
+            continue
+        try:
+            digests[key] = file_digest(path)
+        except OSError as error:  # missing or unreadable: the config names a file it lacks
+            reason = error.strerror or error
+            raise ConfigError(f"{key} {str(path)!r} cannot be read ({reason})") from None
+    return digests
 
 
 def run_record(cfg: Any) -> dict[str, Any]:

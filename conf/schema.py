@@ -21,6 +21,7 @@ from conf.checks import (
     ConfigValueError,
     Rule,
     check_fields,
+    check_writable,
     nonnegative_int,
     one_of,
     positive_int,
@@ -224,11 +225,14 @@ def check_before_folders(*, _root_: DictConfig) -> str:
     which is before it creates any folder. Resolves to ""; a refused config ends the
     program (`conf.checks.refuse`) so `out_dir=` or `env.name=../x` leaves nothing behind."""
     from conf.resources import check_memory
+    from envs.realism_hooks import check_input_files
 
     task = OmegaConf.masked_copy(_root_, [key for key in _root_ if key != "hydra"])
     try:
         typed = TrainConfig(**OmegaConf.to_object(task))  # sections are typed already
         typed.validate()
+        check_input_files(typed.env)  # the files it names, read and checked as the env will
+        check_writable("out_dir", typed.out_dir)  # Hydra's mkdir would end in a traceback
         check_memory(typed, copies=max(len(typed.seeds), 1))
     except (ConfigError, ConfigValueError) as error:
         refuse(error)

@@ -228,11 +228,16 @@ def _random_spawn(config, batch, generator, device, discs=None):
             break
         redraw = torch.rand((batch, n, 2), generator=generator, device=device) * scale
         positions = torch.where(bad.unsqueeze(-1), redraw, positions)
-    else:
+    else:  # blame what blocks: the discs if a UAV is still inside one, else the crowding
+        why, fix = f"at pairwise distance > rho0={config.rho0}", "fewer UAVs, a smaller rho0"
+        if discs is not None and bool(inside_discs(positions, discs).any()):
+            why, fix = (
+                f"outside the discs of obstacles_file {config.obstacles_file!r}",
+                "fewer discs",
+            )
         raise ConfigError(
-            f"spawn='random' could not place n_uavs={n} UAVs at pairwise distance > "
-            f"rho0={config.rho0} on a {config.width} x {config.height} map in "
-            f"{RANDOM_SPAWN_TRIES} tries; use fewer UAVs, a smaller rho0 or a larger map"
+            f"spawn='random' could not place n_uavs={n} UAVs {why} on a {config.width} x "
+            f"{config.height} map in {RANDOM_SPAWN_TRIES} tries; use {fix} or a larger map"
         )
     yaw = wrap_angle((torch.rand((batch, n), generator=generator, device=device) * 2 - 1) * math.pi)
     return positions, yaw

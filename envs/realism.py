@@ -275,7 +275,9 @@ def load_obstacles(config: EnvConfig) -> torch.Tensor | None:
     try:
         text = Path(path).read_text()
     except OSError as error:
-        raise ConfigError(f"obstacles_file {str(path)!r} cannot be read ({error})") from None
+        raise ConfigError(
+            f"obstacles_file {str(path)!r} cannot be read ({error.strerror or error})"
+        ) from None
     return parse_obstacles(text, source=str(path), width=config.width, height=config.height)
 
 
@@ -283,6 +285,24 @@ def inside_discs(positions: torch.Tensor, discs: torch.Tensor) -> torch.Tensor:
     """`[B, n]`: the UAV is strictly inside some disc."""
     distances = torch.linalg.vector_norm(positions.unsqueeze(-2) - discs[:, :2], dim=-1)
     return (distances < discs[:, 2]).any(dim=-1)
+
+
+def check_room_outside(discs: torch.Tensor, config: EnvConfig) -> None:
+    """Raise ConfigError if one disc covers the whole map: no UAV could ever start outside
+    the discs, and the spawn's redraws would fail blaming rho0 and the UAV count."""
+    corners = torch.tensor(
+        [[0.0, 0.0], [config.width, 0.0], [0.0, config.height], [config.width, config.height]]
+    )
+    farthest = torch.cdist(discs[:, :2], corners).amax(dim=-1)  # [K]: the farthest corner
+    covering = (farthest < discs[:, 2]).nonzero()
+    if len(covering):
+        index = int(covering[0, 0])
+        x, y, radius = discs[index].tolist()
+        raise ConfigError(
+            f"obstacles_file {config.obstacles_file!r}: disc {index + 1} (x={x:g}, y={y:g}, "
+            f"radius={radius:g}) covers the whole {config.width:g} x {config.height:g} map, so "
+            "no UAV can start outside it; use a smaller radius"
+        )
 
 
 def check_spawn_clear(positions: torch.Tensor, discs: torch.Tensor, config: EnvConfig) -> None:

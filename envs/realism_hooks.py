@@ -17,17 +17,34 @@ import torch
 from envs import dynamics, realism
 
 
+def checked_discs(config, device: torch.device | str = "cpu") -> torch.Tensor | None:
+    """The discs of `config.obstacles_file` (None without one), checked as the env needs
+    them: every row (`realism.parse_obstacles`), room outside them, a fixed spawn clear."""
+    discs = realism.load_obstacles(config)
+    if discs is None:
+        return None
+    discs = discs.to(device)
+    realism.check_room_outside(discs, config)
+    if config.spawn != "random":
+        fixed, _ = dynamics.spawn(config, 1, None, device)
+        realism.check_spawn_clear(fixed, discs, config)
+    return discs
+
+
+def check_input_files(config) -> None:
+    """Read and check every file the env config names, as the env will at construction:
+    the trainer calls this before it creates or claims a run folder, so a bad file leaves
+    nothing on disk (a folder would record the bad file's hash and refuse the fix)."""
+    config.load_targets()
+    checked_discs(config)
+
+
 class RealismHooks:
     """The realism hooks of `UAVSearchEnv` (mixed in; see the module docstring)."""
 
     def _init_realism(self) -> None:
         cfg = self.config
-        self.discs = realism.load_obstacles(cfg)
-        if self.discs is not None:
-            self.discs = self.discs.to(self.device)
-            if cfg.spawn != "random":
-                fixed, _ = dynamics.spawn(cfg, 1, None, self.device)
-                realism.check_spawn_clear(fixed, self.discs, cfg)
+        self.discs = checked_discs(cfg, self.device)
         if realism.teammate_blocks(cfg):
             self.obs_dim = realism.observation_dim(cfg)
 

@@ -51,6 +51,7 @@ from algos.training.training_log import make_logger
 from conf.resources import check_memory
 from conf.run_identity import INPUTS_KEY, fingerprint, run_record
 from conf.schema import TrainConfig
+from envs.realism_hooks import check_input_files
 
 
 class Cell:
@@ -63,6 +64,7 @@ class Cell:
 
     def __init__(self, cfg: TrainConfig, run_path, memory_copies: int = 1):
         cfg.validate()
+        check_input_files(cfg.env)  # before the folder: it would record a bad file's hash
         check_memory(cfg, copies=memory_copies)  # before anything is allocated
         self.cfg = cfg
         self.device = resolve_device(cfg.device)

@@ -135,8 +135,11 @@ class RunFolder(run_format.RunPaths):
         kernel drops it when the process dies, so a crash leaves no stale lock). Only
         opens `.lock`: a finished run that is skipped stays untouched.
         """
-        self.path.mkdir(parents=True, exist_ok=True)
-        handle = (self.path / LOCK_NAME).open("a+")
+        try:
+            self.path.mkdir(parents=True, exist_ok=True)
+            handle = (self.path / LOCK_NAME).open("a+")
+        except OSError as error:  # a read-only or full disk, a path through a file
+            raise run_format.unwritable(self.path / LOCK_NAME, error) from error
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
