@@ -18,6 +18,7 @@ this view only when `envs.UAVSearchParallelEnv` is first used).
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
@@ -171,14 +172,7 @@ class UAVSearchParallelEnv(ParallelEnv):
         """Advance every UAV at once; all agents must act (the step is synchronous)."""
         if not self.agents:
             raise RuntimeError("the episode is over (no live agents): call reset() first")
-        missing = [agent for agent in self.agents if agent not in actions]
-        if missing:
-            raise KeyError(f"every live agent must act each step; missing actions for {missing}")
-        chosen = [int(actions[agent]) for agent in self.possible_agents]
-        if any(not 0 <= action < len(dynamics.YAW_DELTAS) for action in chosen):
-            raise ValueError(
-                f"actions must be in {{0, 1, 2}}, got {dict(zip(self.possible_agents, chosen, strict=True))}"
-            )
+        chosen = self._checked_actions(actions)
         n = self.config.n_uavs
         action_td = TensorDict(
             {"agents": TensorDict({"action": torch.tensor([chosen])}, batch_size=(1, n))},
@@ -200,6 +194,29 @@ class UAVSearchParallelEnv(ParallelEnv):
             # All UAVs end together; PettingZoo expects the live list to empty now.
             self.agents = []
         return observations, rewards, terminations, truncations, infos
+
+    def _checked_actions(self, actions: Mapping[str, Any]) -> list[int]:
+        """One action index per agent, or an error naming the agent and the allowed values.
+
+        Exactly the live agents act (a missing one or an extra key is a caller's bug), each
+        with an integer in range: `int()` alone would truncate 1.7, parse "1" and read True
+        as 1, so each would run silently as another action. Numpy integers and 0-d integer
+        arrays or tensors (what a policy returns) are integers too.
+        """
+        if not isinstance(actions, Mapping):
+            raise TypeError(
+                f"actions must be a dict {{agent: action}}, got {type(actions).__name__}"
+            )
+        missing = [agent for agent in self.agents if agent not in actions]
+        if missing:
+            raise KeyError(
+                f"every live agent must act each step; missing actions for {missing} "
+                f"(live agents: {self.agents})"
+            )
+        extra = [agent for agent in actions if agent not in self.agents]
+        if extra:
+            raise KeyError(f"actions for agents that are not live: {extra} (live: {self.agents})")
+        return [_action_index(agent, actions[agent]) for agent in self.possible_agents]
 
     def state(self) -> np.ndarray:
         """Global state `[4n + 3m]` float32 (Eq. 4): for mixers and critics, never agents."""
@@ -254,3 +271,20 @@ class UAVSearchParallelEnv(ParallelEnv):
         episode = {key: stats.get(key)[0, 0].item() for key in EPISODE_STAT_KEYS}
         # A fresh dict per agent, so a caller mutating one agent's info cannot leak.
         return {agent: dict(episode) for agent in self.possible_agents}
+
+
+ACTIONS = range(len(dynamics.YAW_DELTAS))
+
+
+def _action_index(agent: str, value: Any) -> int:
+    """`value` as an index into `ACTIONS`, refused unless it is an integer in range."""
+    if isinstance(value, np.ndarray | torch.Tensor) and value.ndim == 0:
+        value = value.item()  # an int stays one; a 0-d float or bool array is refused below
+    allowed = f"integers in {{{', '.join(map(str, ACTIONS))}}}"
+    if isinstance(value, bool | np.bool_) or not isinstance(value, int | np.integer):
+        raise TypeError(
+            f"actions must be {allowed}: {agent} got {value!r} ({type(value).__name__})"
+        )
+    if value not in ACTIONS:
+        raise ValueError(f"actions must be {allowed}: {agent} got {value}")
+    return int(value)

@@ -17,7 +17,9 @@ import sys
 import textwrap
 from pathlib import Path
 
+import numpy as np
 import pytest
+import torch
 
 import algos.training.trainer as trainer
 from envs import UAVSearchEnv
@@ -128,3 +130,39 @@ def test_discs_that_together_cover_the_map_blame_the_obstacles_not_rho0(tmp_path
     with pytest.raises(ConfigError, match=r"outside the discs of obstacles_file") as error:
         UAVSearchEnv(num_envs=2, config=config)
     assert "rho0" not in str(error.value)
+
+
+# -- PettingZoo actions: integers in range, for exactly the live agents ----------------------
+@pytest.fixture
+def pz_env():
+    from envs import UAVSearchParallelEnv
+
+    env = UAVSearchParallelEnv(n_uavs=2, seed=0)
+    env.reset()
+    return env
+
+
+@pytest.mark.parametrize(
+    ("action", "error"),
+    [(1.7, TypeError), ("1", TypeError), (True, TypeError), (np.bool_(True), TypeError),
+     (np.float32(1.0), TypeError), (torch.tensor(1.0), TypeError), (np.array(True), TypeError),
+     (-1, ValueError), (3, ValueError), (np.int64(3), ValueError)],
+)  # fmt: skip
+def test_a_pettingzoo_action_that_is_no_integer_in_range_is_refused_naming_the_agent(
+    pz_env, action, error
+):
+    with pytest.raises(error, match=r"actions must be integers in \{0, 1, 2\}: uav_1 got"):
+        pz_env.step({"uav_0": 0, "uav_1": action})
+
+
+def test_a_missing_live_agent_or_an_extra_key_is_refused_naming_it(pz_env):
+    with pytest.raises(KeyError, match=r"missing actions for \['uav_1'\].*live agents"):
+        pz_env.step({"uav_0": 0})
+    with pytest.raises(KeyError, match=r"not live: \['uav_2'\]"):
+        pz_env.step({"uav_0": 0, "uav_1": 0, "uav_2": 0})
+
+
+@pytest.mark.parametrize("action", [1, np.int64(1), np.array(1), torch.tensor(1), np.uint8(1)])
+def test_integer_actions_of_every_kind_policies_return_are_accepted(pz_env, action):
+    pz_env.step({"uav_0": action, "uav_1": action})
+    assert pz_env.batched_env.world["t"][0] == 1
