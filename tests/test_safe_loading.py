@@ -76,8 +76,15 @@ def test_the_train_cli_refuses_a_crafted_checkpoint_with_exit_2(tmp_path):
 
 
 def test_a_crafted_best_policy_runs_nothing_at_the_end_of_training(tmp_path):
-    """`Cell._absolute_metric` reads best_policy.pt through `load_best_policy`."""
-    run, marker = run_folder_with(tmp_path, "best_policy.pt", crafted(tmp_path))
+    """A resumed run ends by re-evaluating best_policy.pt (the absolute metric)."""
+    cfg = compose_config(*OVERRIDES, "budget.absolute_episodes=4")
+    run, marker = tmp_path / "run", tmp_path / "marker"
+    trainer.train(cfg, run)
+    (run / "summary.json").unlink()  # unfinished again: the rerun resumes at the last frame
+    torch.save(crafted(tmp_path), run / "best_policy.pt")
+    with pytest.raises(CorruptRunFolder, match=r"best_policy\.pt .*nothing in it ran"):
+        trainer.train(cfg, run)
+    assert not marker.exists()
     with pytest.raises(CorruptRunFolder, match=r"best_policy\.pt .*nothing in it ran"):
         RunFolder(run).load_best_policy()
     assert not marker.exists()
