@@ -288,8 +288,8 @@ class RunFolder(run_format.RunPaths):
             return None
         return load_torch_file(
             self.best_policy,
-            "delete it and rerun the report: the absolute metric then re-evaluates "
-            "checkpoint.pt (the final policy) instead",
+            "delete it and rerun: the absolute metric is then measured on the final policy "
+            "(checkpoint.pt) instead",
         )
 
     def load_checkpoint(self) -> dict[str, Any] | None:
