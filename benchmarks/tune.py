@@ -9,8 +9,11 @@ The study itself is a Hydra multirun of `benchmarks.train` with the Optuna sweep
 (`conf/tune.yaml`: seeds 100 and 101, the `tune` budget, one search space for every
 learner from `conf/tune_space/`). Its sqlite file `<out>/<scenario>/<study>.db` makes it
 resumable: this command counts the trials already finished and launches only the rest,
-so `--trials 16` twice runs 16 trials, and `--trials 24` later adds 8. A study keeps the
-space it started with (a resume with another is refused). Then it writes
+so `--trials 16` twice runs 16 trials, and `--trials 24 --resume <study>` later adds 8. A
+study is one experiment (`benchmarks/tune_identity.py`): its whole trial config but the
+searched values, trial count aside; a run of another budget, env, override, seeds or space
+is refused, naming the keys, and an exported study is extended only by a command that says
+`--resume <study>`. Then it writes
 `<export>/<scenario>/<study>_trials.csv` (every trial: values, parameters, state,
 duration) and `<study>_best.yaml` (the best trial's `algo.*` values, the space, the cost).
 `--adopt` then confirms the study (`benchmarks.confirm`: its best trials and the incumbent
@@ -22,12 +25,14 @@ and moves the learner's committed cells on that scenario, trained with search's 
 to their `hparams=search` folders (`benchmarks/rehome.py`).
 
 The export holds a copy of the study's sqlite file too, and that copy is what a fresh
-clone continues: with no study under `<out>`, the exported one is copied there first.
+clone continues with `--resume`: with no study under `<out>`, the exported one is copied
+there first.
 `--snapshot` exports an unfinished (even a running) study's file and trials CSV without
 running anything, so a study that outlasts a session can be committed and resumed; its
 best values are written only once the study has its `--trials`. A trial that a dead sweep
 left RUNNING is retried first with its parameters, resuming its run folders'
-checkpoints (`benchmarks/tune_requeue.py`); one `tune` of a study runs at a time.
+checkpoints (`benchmarks/tune_requeue.py`); one `tune` of a study runs at a time, its sweep
+holding the study's lock as long as it lives (a killed `tune` leaves no trial to retry).
 
 The study is named after the learner and its fixed `algo.*` overrides, so a variant is a
 study of its own: `python -m benchmarks.tune podqn --scenario unknown algo.front_end=linear`
@@ -37,7 +42,6 @@ is `podqn@front_end=linear`.
 from __future__ import annotations
 
 import argparse
-import sqlite3
 import subprocess
 import sys
 from collections.abc import Sequence
@@ -48,14 +52,25 @@ import yaml
 
 from algos.registry import LEARNERS
 from algos.training.run_folder import atomic_write_text
+from benchmarks.tune_identity import (
+    IDENTITY,
+    LEGACY_SPACE,
+    StudyRefused,
+    copy_study,
+    digest,
+    guard,
+    load_study,
+    restore_committed,
+    storage_url,
+    study_identity,
+    trial_identity,
+)
 from benchmarks.tune_requeue import interrupted, requeue_interrupted, study_lock
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = tuple(sorted(path.stem for path in (ROOT / "conf" / "env").glob("*.yaml")))
 SPACES = tuple(sorted(path.stem for path in (ROOT / "conf" / "tune_space").glob("*.yaml")))
 DEFAULT_SPACE = "wide"
-LEGACY_SPACE = "narrow"
-"""The space of a study that predates the `space` record: the committed search studies."""
 DEFAULTS_DIR = ROOT / "conf" / "hparams_by_scenario"
 DONE_STATES = (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.FAIL)
 SAMPLER_SEED = 74
@@ -67,17 +82,6 @@ def study_name(algo: str, overrides: Sequence[str]) -> str:
     """The learner plus its fixed `algo.*` overrides: `podqn@front_end=linear`."""
     fixed = sorted(o.removeprefix("algo.") for o in overrides if o.startswith("algo."))
     return f"{algo}@{','.join(fixed)}" if fixed else algo
-
-
-def storage_url(out: Path, name: str) -> str:
-    return f"sqlite:///{out / f'{name}.db'}"
-
-
-def load_study(out: Path, name: str) -> optuna.Study | None:
-    """The study `name` under `out` (None if there is none yet)."""
-    if not (out / f"{name}.db").is_file():
-        return None
-    return optuna.load_study(study_name=name, storage=storage_url(out, name))
 
 
 def finished(study: optuna.Study) -> int:
@@ -99,39 +103,16 @@ def study_space(out: Path, name: str) -> str | None:
     return None if study is None else study.user_attrs.get("space", LEGACY_SPACE)
 
 
-def _record(out: Path, name: str, space: str, trials: int) -> None:
-    """The space searched, and the trial count asked for (so an export can tell a
-    finished study from one stopped part-way)."""
+def _record(out: Path, name: str, space: str, trials: int, identity: dict | None = None) -> None:
+    """The space searched, the trial count asked for (so an export can tell a finished
+    study from one stopped part-way) and the identity (`guard` checked it)."""
     study = optuna.create_study(
         study_name=name, storage=storage_url(out, name), direction="maximize", load_if_exists=True
     )
     study.set_user_attr("space", space)
+    if identity is not None:
+        study.set_user_attr(IDENTITY, identity)
     study.set_user_attr("trials_planned", max(trials, study.user_attrs.get("trials_planned", 0)))
-
-
-def copy_study(source: Path, target: Path) -> None:
-    """Copy a sqlite study file through sqlite's backup API: a consistent copy even while
-    a sweep writes to the source (a plain file copy could catch it mid-transaction)."""
-    target.parent.mkdir(parents=True, exist_ok=True)
-    partial = target.with_name(target.name + ".partial")
-    partial.unlink(missing_ok=True)
-    reader, writer = sqlite3.connect(source), sqlite3.connect(partial)
-    try:
-        reader.backup(writer)
-    finally:
-        reader.close()
-        writer.close()
-    partial.replace(target)  # atomic: a reader sees the old copy or the whole new one
-
-
-def restore_committed(out: Path, name: str, export_dir: Path) -> bool:
-    """With no study under `out`, start from the exported one (a fresh clone continues
-    the committed study instead of starting another that its export would overwrite)."""
-    committed = export_dir / f"{name}.db"
-    if (out / f"{name}.db").is_file() or not committed.is_file():
-        return False
-    copy_study(committed, out / f"{name}.db")
-    return True
 
 
 def quote_override(value: str) -> str:
@@ -158,25 +139,22 @@ def sweep_overrides(
 
 def run_study(
     algo: str, scenario: str, space: str, trials: int, jobs: int, out: Path,
-    overrides: Sequence[str], export_dir: Path,
+    overrides: Sequence[str], export_dir: Path, resume: str | None = None,
 ) -> int:  # fmt: skip
-    """Launch the trials still to run; returns the sweep's exit status (0 if none to run)."""
+    """Launch the trials still to run; returns the sweep's exit status (0 if none to run).
+    `StudyRefused` before anything is written if the study would not be one experiment."""
     name = study_name(algo, overrides)
-    if restore_committed(out, name, export_dir):
+    identity = trial_identity(algo, scenario, space, overrides)
+    guard(name, scenario, out, export_dir, identity, resume)
+    if resume and restore_committed(out, name, export_dir):
         print(f"[tune] {scenario}/{name}: continuing the exported study {export_dir / name}.db")
-    recorded = study_space(out, name)
-    if recorded is not None and recorded != space:
-        raise SystemExit(
-            f"[tune] {scenario}/{name}: the study was run with --space {recorded}; "
-            f"continue it with --space {recorded} (or start another with --out and --export)"
-        )
     done = finished_trials(out, name)
     remaining = trials - done
     if remaining <= 0:
         print(f"[tune] {scenario}/{name}: {trials} trials already finished")
         return 0
-    with study_lock(out, name):
-        _record(out, name, space, trials)
+    with study_lock(out, name) as lock:
+        _record(out, name, space, trials, identity)
         retried = requeue_interrupted(load_study(out, name))
         if retried:
             print(f"[tune] {scenario}/{name}: retrying interrupted trial(s) {retried} first")
@@ -186,7 +164,8 @@ def run_study(
             *overrides,
         ]  # fmt: skip
         print(f"[tune] {scenario}/{name}: {remaining} of {trials} trials to run ({space} space)")
-        return subprocess.run(command, cwd=ROOT, check=False).returncode
+        # The sweep inherits the lock: a killed `tune` must not free it while its trial runs.
+        return subprocess.run(command, cwd=ROOT, check=False, pass_fds=(lock.fileno(),)).returncode
 
 
 def _describe(distribution: optuna.distributions.BaseDistribution) -> dict:
@@ -239,6 +218,7 @@ def export(name: str, scenario: str, out: Path, export_dir: Path) -> dict:
         "study": name,
         "scenario": scenario,
         "space": study.user_attrs.get("space", LEGACY_SPACE),
+        "identity": digest(study_identity(study, scenario)),  # benchmarks.tune_identity
         "objective": "mean over tuning seeds of mean targets found over the last 5 evaluations",
         "best_value": float(best.value),
         "best_trial": best.number,
@@ -363,21 +343,33 @@ def main(argv: Sequence[str] | None = None) -> int:
         "--snapshot", action="store_true",
         help="export the study's file and trials CSV as they are now; run no trial",
     )  # fmt: skip
+    parser.add_argument(
+        "--resume", metavar="STUDY", help="extend this exported study (of the same config)"
+    )
     parser.add_argument("overrides", nargs="*", help="extra Hydra overrides, e.g. budget=smoke")
     args = parser.parse_intermixed_args(argv)
     if args.trials < 1 or args.jobs < 1:
         parser.error("--trials and --jobs must be >= 1")
     out = args.out.resolve() / args.scenario
     export_dir = args.export / args.scenario
+    try:
+        return _run(args, out, export_dir)
+    except StudyRefused as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace, out: Path, export_dir: Path) -> int:
     name = study_name(args.algo, args.overrides)
     if args.snapshot:
+        guard(name, args.scenario, out, export_dir, None, args.resume)
         study = snapshot(name, args.scenario, out, export_dir)
         done = finished(study)
         print(f"[tune] {args.scenario}/{name}: {done} finished trials exported to {export_dir}")
         return 0
     status = run_study(
         args.algo, args.scenario, args.space, args.trials, args.jobs, out, args.overrides,
-        export_dir,
+        export_dir, args.resume,
     )  # fmt: skip
     if status != 0:
         print(f"[tune] the sweep exited with status {status}", file=sys.stderr)

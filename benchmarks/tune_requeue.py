@@ -23,6 +23,7 @@ import warnings
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import IO
 
 import optuna
 
@@ -36,20 +37,24 @@ def interrupted(study: optuna.Study) -> set[int]:
 
 
 @contextmanager
-def study_lock(out: Path, name: str) -> Iterator[None]:
+def study_lock(out: Path, name: str) -> Iterator[IO]:
     """Hold `<out>/<name>.lock` while a sweep of the study runs: a second `tune` of the
-    same study refuses to start (it would requeue the first one's live trials)."""
+    same study refuses to start (it would requeue the first one's live trials). Yields the
+    locked file, for the sweep to inherit: an flock belongs to the open file, so a sweep
+    holding it keeps the study locked after a killed `tune` (`kill -9` runs no `finally`),
+    and its live trial is never taken for a dead one."""
     out.mkdir(parents=True, exist_ok=True)
     with open(out / f"{name}.lock", "a") as handle:
         try:
             fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except BlockingIOError:
             raise SystemExit(
-                f"[tune] {name}: another benchmarks.tune is running this study under {out}; "
-                "wait for it, or use --snapshot to export it as it stands"
+                f"[tune] {name}: another benchmarks.tune (or the sweep of a killed one) is "
+                f"running this study under {out}; wait for it, or use --snapshot to export it "
+                "as it stands"
             ) from None
         try:
-            yield
+            yield handle
         finally:
             fcntl.flock(handle, fcntl.LOCK_UN)
 

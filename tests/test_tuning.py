@@ -157,16 +157,17 @@ def test_tuning_config_composes_for_every_learner():
 
 
 @pytest.mark.xdist_group("sweep")
-def test_a_study_resumes_to_its_trial_count_exports_and_adopts(tmp_path):
+def test_a_study_resumes_to_its_trial_count_exports_and_adopts(tmp_path, capsys):
     out, export = tmp_path / "tuning", tmp_path / "export"
     arguments = ["dqn", "--jobs", "1", "--out", str(out), "--export", str(export)]
     arguments += ["--scenario", SCRATCH, "--space", "narrow"]
     smoke = ["budget=smoke", "budget.total_frames=800"]
     assert tune.main([*arguments, "--trials", "2", *smoke]) == 0
     assert tune.finished_trials(out / SCRATCH, "dqn") == 2
-    assert tune.main([*arguments, "--trials", "2", *smoke]) == 0  # nothing left to run
+    resume = ["--resume", "dqn"]  # the study is exported: only --resume extends it
+    assert tune.main([*arguments, "--trials", "2", *resume, *smoke]) == 0  # nothing left to run
     assert tune.finished_trials(out / SCRATCH, "dqn") == 2
-    assert tune.main([*arguments, "--trials", "3", *smoke]) == 0  # one more
+    assert tune.main([*arguments, "--trials", "3", *resume, *smoke]) == 0  # one more
     trials = pd.read_csv(export / SCRATCH / "dqn_trials.csv")
     assert len(trials) == 3 and set(trials["state"]) == {"COMPLETE"}
     assert trials["value"].between(0, 15).all()
@@ -181,8 +182,9 @@ def test_a_study_resumes_to_its_trial_count_exports_and_adopts(tmp_path):
     assert len(list(out.glob(f"{SCRATCH}/smoke@*/{SCRATCH}/dqn@*/n3/seed100/summary.json"))) == 3
     assert len(list(out.glob(f"{SCRATCH}/smoke@*/{SCRATCH}/dqn@*/n3/seed101/summary.json"))) == 3
     # A study keeps its space: continuing it with another is refused before any trial.
-    with pytest.raises(SystemExit, match="--space narrow"):
-        tune.main([*arguments[:-1], "wide", "--trials", "4", *smoke])
+    capsys.readouterr()
+    assert tune.main([*arguments[:-1], "wide", "--trials", "4", *resume, *smoke]) == 2
+    assert "space.name: study 'narrow', asked 'wide'" in capsys.readouterr().err
     assert tune.finished_trials(out / SCRATCH, "dqn") == 3
     # Adopted, the best values are what the scenario composes for dqn.
     written = tune.adopt(best, tmp_path / "conf" / "hparams_by_scenario")
@@ -214,7 +216,7 @@ def test_a_trial_a_dead_sweep_left_running_is_retried_with_its_values(tmp_path):
     dead = study.ask(first.distributions)
     assert dead.params["algo.lr"] != first.params["algo.lr"]
     assert tune.finished(study) == 1
-    assert tune.main([*arguments, "--trials", "2"]) == 0
+    assert tune.main([*arguments, "--trials", "2", "--resume", "dqn"]) == 0
     study = tune.load_study(out / SCRATCH, "dqn")
     states = [t.state.name for t in study.trials]
     assert states == ["COMPLETE", "FAIL", "COMPLETE"]
@@ -224,7 +226,7 @@ def test_a_trial_a_dead_sweep_left_running_is_retried_with_its_values(tmp_path):
     assert trials["interrupted"].tolist() == [False, True, False]
     best = yaml.safe_load((export / SCRATCH / "dqn_best.yaml").read_text())
     assert (best["trials_complete"], best["trials_failed"], best["trials_interrupted"]) == (2, 0, 1)
-    assert tune.main([*arguments, "--trials", "2"]) == 0  # nothing left, nothing requeued
+    assert tune.main([*arguments, "--trials", "2", "--resume", "dqn"]) == 0  # nothing left
     assert len(tune.load_study(out / SCRATCH, "dqn").trials) == 3
 
 
@@ -244,10 +246,9 @@ def test_a_second_tune_of_a_running_study_is_refused(tmp_path):
     """Its requeue would take the first sweep's live trial for a dead one."""
     out = tmp_path / "runs" / "unknown"
     _dummy_study(out, "dqn", [9.0])
+    argv = ["dqn", "--scenario", "unknown", "--out", str(tmp_path / "runs"), "--trials", "3"]
     with requeue.study_lock(out, "dqn"), pytest.raises(SystemExit, match="another benchmarks"):
-        tune.main(
-            ["dqn", "--scenario", "unknown", "--out", str(tmp_path / "runs"), "--trials", "3"]
-        )
+        tune.main([*argv, "--export", str(tmp_path / "export")])
     assert tune.finished_trials(out, "dqn") == 1
 
 
@@ -323,16 +324,20 @@ def test_a_snapshot_exports_an_unfinished_study_that_a_fresh_clone_continues(tmp
     assert not tune.restore_committed(clone, "dqn", export)  # its own study is kept
 
 
-def test_a_committed_study_refuses_a_fresh_study_in_another_space(tmp_path):
+def test_a_committed_study_refuses_a_fresh_study_in_another_space(tmp_path, capsys):
     """A clone asking for the `wide` space where the committed study searched `narrow`
     is told to continue it or to use other folders, before any trial and before the
-    committed study's files could be overwritten."""
+    committed study's files could be overwritten; with --resume too (another space is
+    another experiment)."""
     committed = tmp_path / "results" / "search"
     _dummy_study(committed, "dqn", [12.0], space="narrow", planned=16)
     argv = ["dqn", "--out", str(tmp_path / "runs"), "--export", str(tmp_path / "results")]
-    with pytest.raises(SystemExit, match="--space narrow"):
-        tune.main([*argv, "--trials", "17"])
+    assert tune.main([*argv, "--trials", "17"]) == 2
+    assert "only --resume dqn extends" in capsys.readouterr().err
+    assert tune.main([*argv, "--trials", "17", "--resume", "dqn"]) == 2
+    assert "space.name: study 'narrow', asked 'wide'" in capsys.readouterr().err
     assert tune.finished_trials(committed, "dqn") == 1
+    assert not (tmp_path / "runs").exists()
 
 
 def test_a_variant_studys_name_and_file_survive_hydras_override_grammar(tmp_path):
