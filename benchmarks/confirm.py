@@ -36,9 +36,11 @@ committed scenario's defaults to the verdicts marked `adopted`.
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -48,8 +50,7 @@ import yaml
 
 from algos.registry import LEARNERS
 from algos.training.run_folder import RunFolder, atomic_write_text
-from benchmarks import tune
-from benchmarks.rehome import rehome
+from benchmarks import rehome, tune
 
 CONFIRM_SEEDS = (200, 201, 202)
 """Disjoint from the tuning seeds (conf/tune.yaml: 100, 101) and the reporting seeds (0-4)."""
@@ -212,15 +213,30 @@ def adopt_confirmed(document: dict, defaults_dir: Path = tune.DEFAULTS_DIR) -> P
     return tune.adopt(best, defaults_dir)
 
 
+def planned_moves(document: dict, grids: Path, conf_dir: Path) -> list[tuple[Path, Path]]:
+    """The cell moves adopting `document` needs, planned (every rehome check made) against
+    a copy of `conf_dir` holding the new defaults: nothing in the tree is written yet."""
+    if not document["adopt"] or document["study"] != document["algo"]:
+        return []  # nothing adopted, or a variant's own `hparams` choice: no cell moves
+    with tempfile.TemporaryDirectory(prefix="adopt-") as scratch:
+        staged = Path(scratch) / "conf"
+        shutil.copytree(conf_dir, staged, ignore=shutil.ignore_patterns("__pycache__"))
+        adopt_confirmed(document, staged / "hparams_by_scenario")
+        return rehome.rehome(grids, document["scenario"], document["algo"], True, staged)
+
+
 def apply_verdict(
     document: dict, export_dir: Path, defaults_dir: Path = tune.DEFAULTS_DIR,
-    grids: Path = tune.ROOT / "results" / "grids",
+    grids: Path = tune.ROOT / "results" / "grids", conf_dir: Path = rehome.CONF_DIR,
 ) -> Path | None:  # fmt: skip
-    """`--adopt`: write the winner as the default (a learner's committed cells on the
-    scenario move to their `hparams=search` folders), then record it in the verdict."""
+    """`--adopt`: one transaction. Every check first (`planned_moves`: rehome's included),
+    then the cells move to their `hparams=search` folders, then the winner becomes the
+    default, then the verdict records it. Each step leaves a tree whose cells are what
+    their folders compose (a moved cell is its `hparams=search` row under the old defaults
+    too), and a rerun completes whatever a failure or a kill left undone."""
+    moves = planned_moves(document, grids, conf_dir)
+    rehome.apply_moves(moves, grids, document["scenario"], document["algo"])
     written = adopt_confirmed(document, defaults_dir)
-    if written is not None and document["study"] == document["algo"]:
-        rehome(grids, document["scenario"], document["algo"])
     document["adopted"] = written is not None
     write_verdict(document, export_dir)
     return written
@@ -262,7 +278,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"[confirm] not adopted yet: --adopt (with --committed: no retraining) makes it "
               f"the default; then retrain {args.algo}'s cells on {args.scenario}")  # fmt: skip
     if args.adopt:
-        written = apply_verdict(document, export_dir)
+        try:
+            written = apply_verdict(document, export_dir)
+        except rehome.RehomeRefused as error:
+            print(f"error: [confirm] not adopted, nothing written: {error}", file=sys.stderr)
+            return 2
         if written is None:
             print(f"[confirm] {args.algo} keeps its defaults on {args.scenario}")
         elif document["study"] != args.algo:  # the learner's own defaults are unchanged

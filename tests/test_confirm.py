@@ -100,6 +100,7 @@ def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_pa
     # Applying a won verdict writes its values and marks the exported verdict adopted.
     won = {**document, "winner": "trial1", "adopt": True}
     confirm.write_verdict(won, export / SCRATCH)
+    (tmp_path / "grids").mkdir()  # a grid without cells of dqn on SCRATCH: nothing moves
     applied = confirm.apply_verdict(
         confirm.committed_verdict(export / SCRATCH, "dqn"), export / SCRATCH,
         tmp_path / "applied" / "hparams_by_scenario", grids=tmp_path / "grids",

@@ -93,6 +93,6 @@ def test_a_cell_no_composition_gives_is_refused_not_moved(tmp_path):
     config = grids / "default" / "unknown" / "dqn" / "n3" / "seed0" / "config.yaml"
     config.write_text(config.read_text().replace("gamma: 0.95", "gamma: 0.5"))
     conf = _adopted_conf(tmp_path, "dqn", lr=0.004)
-    with pytest.raises(SystemExit, match="neither today's defaults nor hparams=search"):
+    with pytest.raises(rehome.RehomeRefused, match="neither today's defaults nor hparams=search"):
         rehome.rehome(grids, "unknown", "dqn", conf_dir=conf)
     assert config.is_file()
