@@ -50,7 +50,7 @@ import yaml
 
 from algos.registry import LEARNERS
 from algos.training.run_folder import RunFolder, atomic_write_text
-from benchmarks import rehome, tune
+from benchmarks import rehome, tune, tune_identity
 
 CONFIRM_SEEDS = (200, 201, 202)
 """Disjoint from the tuning seeds (conf/tune.yaml: 100, 101) and the reporting seeds (0-4)."""
@@ -242,6 +242,17 @@ def apply_verdict(
     return written
 
 
+def same_protocol(algo: str, scenario: str, out: Path, name: str, overrides) -> None:
+    """Refuse (`StudyRefused`) overrides that make the candidates' runs another experiment
+    than the study's trials (a `budget=smoke` confirmation of a `tune`-budget study)."""
+    study = tune.load_study(out, name)
+    if study is None:
+        return  # `confirm` says there is no study
+    space = study.user_attrs.get("space", tune.LEGACY_SPACE)
+    wanted = tune_identity.trial_identity(algo, scenario, space, overrides)
+    tune_identity.check(study, scenario, wanted, out)
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.confirm", description=__doc__)
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
@@ -268,6 +279,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         document = committed_verdict(export_dir, name)
     else:
         tune.restore_committed(out, name, export_dir)
+        try:  # candidates train as the study's trials did, or the verdict compares nothing
+            same_protocol(args.algo, args.scenario, out, name, args.overrides)
+        except tune_identity.StudyRefused as error:
+            print(f"error: [confirm] {error}", file=sys.stderr)
+            return 2
         document = confirm(args.algo, args.scenario, args.top, out, export_dir, args.overrides)
     for row in document["candidates"]:
         shown = " / ".join(f"{score:.2f}" for score in row["confirm_scores"].values())

@@ -163,16 +163,19 @@ def guard(
     if wanted is None and local is not None and exported is not None:
         wanted = study_identity(exported, scenario)
     for folder, study in ((out, local), (export_dir, exported)):
-        if study is None or wanted is None:
-            continue
-        found = differences(study_identity(study, scenario), wanted)
-        if found:
-            shown = "; ".join(found[:SHOWN_DIFFERENCES])
-            more = (
-                f"; {len(found) - SHOWN_DIFFERENCES} more" if len(found) > SHOWN_DIFFERENCES else ""
-            )
-            raise StudyRefused(
-                f"{label}: the study at {folder / name}.db was run with another config "
-                f"({shown}{more}); continue it with its own config and space, or start "
-                "another with --out and --export elsewhere"
-            )
+        if study is not None and wanted is not None:
+            check(study, scenario, wanted, folder)
+
+
+def check(study: optuna.Study, scenario: str, wanted: dict, folder: Path) -> None:
+    """Refuse (`StudyRefused`, naming the keys) a study whose identity is not `wanted`."""
+    found = differences(study_identity(study, scenario), wanted)
+    if not found:
+        return
+    shown = "; ".join(found[:SHOWN_DIFFERENCES])
+    more = f"; {len(found) - SHOWN_DIFFERENCES} more" if len(found) > SHOWN_DIFFERENCES else ""
+    raise StudyRefused(
+        f"{scenario}/{study.study_name}: the study at {folder / study.study_name}.db was run "
+        f"with another config ({shown}{more}); continue it with its own config and space, "
+        "or start another with --out and --export elsewhere"
+    )

@@ -10,6 +10,7 @@ import yaml
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
 from benchmarks import confirm, tune
+from benchmarks.tune_identity import trial_identity
 from tests.conftest import compose_config, scenario_without_adopted_values
 
 SMOKE = ["budget=smoke", "budget.total_frames=800"]
@@ -20,7 +21,7 @@ LR = optuna.distributions.LogUniformDistribution(1e-4, 5e-3)
 def _study(out, values, planned):
     """A study file as a sweep leaves it, without training: trials of given values."""
     out.mkdir(parents=True, exist_ok=True)
-    tune._record(out, "dqn", "wide", planned)
+    tune._record(out, "dqn", "wide", planned, trial_identity("dqn", SCRATCH, "wide", SMOKE))
     study = optuna.load_study(study_name="dqn", storage=tune.storage_url(out, "dqn"))
     for value in values:
         study.tell(study.ask({"algo.lr": LR}), value)

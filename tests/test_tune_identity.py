@@ -178,3 +178,21 @@ def test_a_killed_tune_leaves_its_sweep_the_lock_and_the_sweep_records_its_trial
     assert tune.main(argv) == 0  # nothing left to run; exports the orphan's trial
     best = yaml.safe_load((export / SCRATCH / "dqn_best.yaml").read_text())
     assert (best["trials_complete"], best["trials_failed"], best["trials_interrupted"]) == (1, 0, 0)
+
+
+def test_a_confirmation_of_another_config_leaves_a_committed_verdict_as_it_is(tmp_path, capsys):
+    """`confirm` with `budget=smoke` restored the committed study, trained its candidates
+    at the smoke budget and wrote that verdict over the committed one."""
+    from benchmarks import confirm
+
+    export = tmp_path / "results" / "tuning"
+    (export / "unknown").mkdir(parents=True)
+    for path in (tune.ROOT / "results" / "tuning" / "unknown").glob("dqn[._]*"):
+        shutil.copy(path, export / "unknown" / path.name)
+    before = _bytes(export / "unknown", "dqn")
+    argv = ["dqn", "--scenario", "unknown", "--top", "1", "--out", str(tmp_path / "runs")]
+    assert confirm.main([*argv, "--export", str(export), *SMOKE]) == 2
+    error = capsys.readouterr().err
+    assert "budget.total_frames: study 40000, asked 800" in error and len(error.splitlines()) == 1
+    assert _bytes(export / "unknown", "dqn") == before
+    assert not (tmp_path / "runs" / "unknown" / "confirm").exists()
