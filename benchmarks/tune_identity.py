@@ -29,6 +29,7 @@ from typing import Any
 
 import optuna
 from hydra import compose, initialize_config_dir
+from hydra.errors import HydraException
 from omegaconf import OmegaConf, open_dict
 
 from algos.registry import ALGORITHMS
@@ -53,12 +54,13 @@ class StudyRefused(ValueError):
 def trial_identity(algo: str, scenario: str, space: str, overrides: Sequence[str]) -> dict:
     """The flat identity of a study of `algo` on `scenario` in `space` with `overrides`."""
     register_configs(ALGORITHMS)
-    with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
-        cfg = compose(
-            "tune",
-            overrides=[f"algo={algo}", f"env={scenario}", f"tune_space={space}", *overrides],
-            return_hydra_config=True,
-        )
+    chosen = [f"algo={algo}", f"env={scenario}", f"tune_space={space}", *overrides]
+    try:
+        with initialize_config_dir(config_dir=str(CONF_DIR), version_base="1.3"):
+            cfg = compose("tune", overrides=chosen, return_hydra_config=True)
+    except HydraException as error:  # before any trial, as the sweep would refuse it
+        cause = f" ({error.__cause__})" if error.__cause__ else ""
+        raise StudyRefused(" ".join(f"{error}{cause}".split())) from None
     params = OmegaConf.to_container(cfg.hydra.sweeper.params)
     with open_dict(cfg):
         del cfg["hydra"]

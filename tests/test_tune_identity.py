@@ -196,3 +196,11 @@ def test_a_confirmation_of_another_config_leaves_a_committed_verdict_as_it_is(tm
     assert "budget.total_frames: study 40000, asked 800" in error and len(error.splitlines()) == 1
     assert _bytes(export / "unknown", "dqn") == before
     assert not (tmp_path / "runs" / "unknown" / "confirm").exists()
+
+
+def test_an_override_that_does_not_compose_is_one_line_before_any_study(tmp_path, capsys):
+    argv = ["dqn", "--scenario", SCRATCH, "--out", str(tmp_path / "runs")]
+    assert tune.main([*argv, "--export", str(tmp_path / "export"), "algo.lrr=0.1"]) == 2
+    error = capsys.readouterr().err
+    assert "Could not override 'algo.lrr'" in error and len(error.splitlines()) == 1
+    assert not (tmp_path / "runs").exists()
