@@ -36,9 +36,11 @@ committed scenario's defaults to the verdicts marked `adopted`.
 from __future__ import annotations
 
 import argparse
+import shutil
 import statistics
 import subprocess
 import sys
+import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -48,8 +50,7 @@ import yaml
 
 from algos.registry import LEARNERS
 from algos.training.run_folder import RunFolder, atomic_write_text
-from benchmarks import tune
-from benchmarks.rehome import rehome
+from benchmarks import rehome, tune, tune_identity
 
 CONFIRM_SEEDS = (200, 201, 202)
 """Disjoint from the tuning seeds (conf/tune.yaml: 100, 101) and the reporting seeds (0-4)."""
@@ -212,18 +213,44 @@ def adopt_confirmed(document: dict, defaults_dir: Path = tune.DEFAULTS_DIR) -> P
     return tune.adopt(best, defaults_dir)
 
 
+def planned_moves(document: dict, grids: Path, conf_dir: Path) -> list[tuple[Path, Path]]:
+    """The cell moves adopting `document` needs, planned (every rehome check made) against
+    a copy of `conf_dir` holding the new defaults: nothing in the tree is written yet."""
+    if not document["adopt"] or document["study"] != document["algo"]:
+        return []  # nothing adopted, or a variant's own `hparams` choice: no cell moves
+    with tempfile.TemporaryDirectory(prefix="adopt-") as scratch:
+        staged = Path(scratch) / "conf"
+        shutil.copytree(conf_dir, staged, ignore=shutil.ignore_patterns("__pycache__"))
+        adopt_confirmed(document, staged / "hparams_by_scenario")
+        return rehome.rehome(grids, document["scenario"], document["algo"], True, staged)
+
+
 def apply_verdict(
     document: dict, export_dir: Path, defaults_dir: Path = tune.DEFAULTS_DIR,
-    grids: Path = tune.ROOT / "results" / "grids",
+    grids: Path = tune.ROOT / "results" / "grids", conf_dir: Path = rehome.CONF_DIR,
 ) -> Path | None:  # fmt: skip
-    """`--adopt`: write the winner as the default (a learner's committed cells on the
-    scenario move to their `hparams=search` folders), then record it in the verdict."""
+    """`--adopt`: one transaction. Every check first (`planned_moves`: rehome's included),
+    then the cells move to their `hparams=search` folders, then the winner becomes the
+    default, then the verdict records it. Each step leaves a tree whose cells are what
+    their folders compose (a moved cell is its `hparams=search` row under the old defaults
+    too), and a rerun completes whatever a failure or a kill left undone."""
+    moves = planned_moves(document, grids, conf_dir)
+    rehome.apply_moves(moves, grids, document["scenario"], document["algo"])
     written = adopt_confirmed(document, defaults_dir)
-    if written is not None and document["study"] == document["algo"]:
-        rehome(grids, document["scenario"], document["algo"])
     document["adopted"] = written is not None
     write_verdict(document, export_dir)
     return written
+
+
+def same_protocol(algo: str, scenario: str, out: Path, name: str, overrides) -> None:
+    """Refuse (`StudyRefused`) overrides that make the candidates' runs another experiment
+    than the study's trials (a `budget=smoke` confirmation of a `tune`-budget study)."""
+    study = tune.load_study(out, name)
+    if study is None:
+        return  # `confirm` says there is no study
+    space = study.user_attrs.get("space", tune.LEGACY_SPACE)
+    wanted = tune_identity.trial_identity(algo, scenario, space, overrides)
+    tune_identity.check(study, scenario, wanted, out)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -252,6 +279,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         document = committed_verdict(export_dir, name)
     else:
         tune.restore_committed(out, name, export_dir)
+        try:  # candidates train as the study's trials did, or the verdict compares nothing
+            same_protocol(args.algo, args.scenario, out, name, args.overrides)
+        except tune_identity.StudyRefused as error:
+            print(f"error: [confirm] {error}", file=sys.stderr)
+            return 2
         document = confirm(args.algo, args.scenario, args.top, out, export_dir, args.overrides)
     for row in document["candidates"]:
         shown = " / ".join(f"{score:.2f}" for score in row["confirm_scores"].values())
@@ -262,7 +294,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"[confirm] not adopted yet: --adopt (with --committed: no retraining) makes it "
               f"the default; then retrain {args.algo}'s cells on {args.scenario}")  # fmt: skip
     if args.adopt:
-        written = apply_verdict(document, export_dir)
+        try:
+            written = apply_verdict(document, export_dir)
+        except rehome.RehomeRefused as error:
+            print(f"error: [confirm] not adopted, nothing written: {error}", file=sys.stderr)
+            return 2
         if written is None:
             print(f"[confirm] {args.algo} keeps its defaults on {args.scenario}")
         elif document["study"] != args.algo:  # the learner's own defaults are unchanged

@@ -10,6 +10,7 @@ import yaml
 from hydra.core.override_parser.overrides_parser import OverridesParser
 
 from benchmarks import confirm, tune
+from benchmarks.tune_identity import trial_identity
 from tests.conftest import compose_config, scenario_without_adopted_values
 
 SMOKE = ["budget=smoke", "budget.total_frames=800"]
@@ -20,7 +21,7 @@ LR = optuna.distributions.LogUniformDistribution(1e-4, 5e-3)
 def _study(out, values, planned):
     """A study file as a sweep leaves it, without training: trials of given values."""
     out.mkdir(parents=True, exist_ok=True)
-    tune._record(out, "dqn", "wide", planned)
+    tune._record(out, "dqn", "wide", planned, trial_identity("dqn", SCRATCH, "wide", SMOKE))
     study = optuna.load_study(study_name="dqn", storage=tune.storage_url(out, "dqn"))
     for value in values:
         study.tell(study.ask({"algo.lr": LR}), value)
@@ -100,6 +101,7 @@ def test_confirmation_trains_fresh_seeds_resumes_and_adopts_only_a_winner(tmp_pa
     # Applying a won verdict writes its values and marks the exported verdict adopted.
     won = {**document, "winner": "trial1", "adopt": True}
     confirm.write_verdict(won, export / SCRATCH)
+    (tmp_path / "grids").mkdir()  # a grid without cells of dqn on SCRATCH: nothing moves
     applied = confirm.apply_verdict(
         confirm.committed_verdict(export / SCRATCH, "dqn"), export / SCRATCH,
         tmp_path / "applied" / "hparams_by_scenario", grids=tmp_path / "grids",
