@@ -27,6 +27,7 @@ from conf.checks import (
     refuse,
 )
 from conf.run_identity import folder_variant
+from conf.scenario_label import check_env_name
 from envs.config import NAME_PATTERN, ConfigError, EnvConfig
 
 LOGGERS = ("csv", "wandb", "tensorboard")
@@ -229,6 +230,7 @@ def check_before_folders(*, _root_: DictConfig) -> str:
     try:
         typed = TrainConfig(**OmegaConf.to_object(task))  # sections are typed already
         typed.validate()
+        check_env_name(OmegaConf.to_container(task, resolve=True), _root_.hydra.overrides.task)
         check_memory(typed, copies=max(len(typed.seeds), 1))
     except (ConfigError, ConfigValueError) as error:
         refuse(error)
