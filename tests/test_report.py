@@ -24,8 +24,11 @@ from benchmarks.report.build import build_report
 from benchmarks.report.cli import main
 from benchmarks.report.paper_numbers import ALGOS, N_UAVS, TABLE4
 from benchmarks.report.sweep_runs import CorruptRunError
+from conf.run_identity import fingerprint as config_fingerprint
+from conf.scenario_label import preset_env
 
 ROOT = Path(__file__).resolve().parents[1]
+BEST_ORDER = ["targets_found", "episode_reward"]  # conf.run_format.summary_metrics' best row
 EVAL_FRAMES = tuple(range(0, 10_001, 1_000))
 REPS = 200  # bootstrap resamples: enough to test the plumbing, fast on two cores
 PAPER_SEVEN = ("random", "dqn", "double_dqn", "dueling_dqn", "vdn", "qmix", "podqn")
@@ -74,18 +77,28 @@ def make_run(
     budget: str = "smoke",
     scenario: str = "paper",
     fingerprint: str | None = None,
+    env: dict | None = None,
+    algo_config: dict | None = None,
 ) -> Path:
     """Fabricate one run folder in the training side's exact layout; returns the folder.
 
-    `final` in summary.json is the curve's last row; `best` is its best-targets row.
-    `status=None` writes no summary.json (an interrupted run).
+    config.yaml holds the scenario's preset env (where it names one) updated by `env`,
+    and `algo_config` under `algo`; summary.json its fingerprint unless `fingerprint`
+    says otherwise. `final` in summary.json is the curve's last row; `best` is its
+    best-targets row. `status=None` writes no summary.json (an interrupted run).
     """
     run_dir = sweep / scenario / algo / f"n{n_uavs}" / f"seed{seed}"
     run_dir.mkdir(parents=True, exist_ok=True)
     curve = learning_curve(final_targets, seed) if curve is None else curve
-    (run_dir / "config.yaml").write_text(
-        f"algo:\n  name: {algo}\nenv:\n  n_uavs: {n_uavs}\nseed: {seed}\nbudget:\n  name: {budget}\n"
-    )
+    base = scenario.split("@")[0]
+    preset = preset_env(base) or {"env": {"name": base}}
+    config = {
+        "algo": {"name": algo.split("@")[0], **(algo_config or {})},
+        "env": {**preset["env"], **(env or {}), "n_uavs": n_uavs},
+        "seed": seed,
+        "budget": {"name": budget},
+    }
+    (run_dir / "config.yaml").write_text(OmegaConf.to_yaml(config))
     curve.to_csv(run_dir / "eval.csv", index=False)
     pd.DataFrame(
         {
@@ -102,11 +115,12 @@ def make_run(
         return run_dir
     metrics = [m for m in report.METRICS if m in curve]  # others read as NaN
     last = curve.iloc[-1]
-    best = curve.loc[curve["targets_found"].idxmax()]
+    order = [c for c in BEST_ORDER if c in curve]
+    best = curve.loc[max(curve.index, key=lambda i: tuple(curve.loc[i, order]))]
     summary = {
         "status": status,
         "scenario": scenario.split("@")[0],
-        "fingerprint": fingerprint or f"{scenario}-{algo}-{n_uavs}",
+        "fingerprint": fingerprint or config_fingerprint(config),
         "algo": algo.split("@")[0],
         "n_uavs": n_uavs,
         "seed": seed,
@@ -539,8 +553,8 @@ def test_normalised_score_is_empty_without_random_or_a_reference(tmp_path: Path)
 
 
 def test_a_cell_mixing_configs_is_refused_naming_both_folders(tmp_path: Path) -> None:
-    first = make_run(tmp_path, "dqn", 3, 0, fingerprint="aaaaaaaaaaaa")
-    second = make_run(tmp_path, "dqn", 3, 1, fingerprint="bbbbbbbbbbbb")
+    first = make_run(tmp_path, "dqn", 3, 0, algo_config={"lr": 1e-3})
+    second = make_run(tmp_path, "dqn", 3, 1, algo_config={"lr": 1e-4})
     with pytest.raises(report.ReportError, match="mixes configs") as caught:
         build_report(tmp_path, algos=["dqn"], n_uavs=[3])
     assert str(first) in str(caught.value) and str(second) in str(caught.value)
@@ -618,20 +632,14 @@ def test_summary_seed_counts_name_their_uav_counts(tmp_path: Path) -> None:
 
 def test_summary_titles_count_each_scenarios_targets_from_its_runs_files(tmp_path: Path) -> None:
     """'of N' is read from the targets file each run's config.yaml names: 15 for Table 3,
-    45 for `large`'s file; none where a scenario's runs disagree or a file is gone."""
-    files = {"paper": "", "large": "large_targets.csv", "mixed": "", "gone": "nowhere.csv"}
+    45 for `large`'s file; none where a file is gone. (A scenario whose runs name
+    different files is refused: `test_a_scenario_whose_cells_differ_in_env_is_refused`.)"""
+    files = {"paper": None, "large": None, "gone": "nowhere.csv"}
     for scenario, targets_file in files.items():
+        env = {"width": 100.0, "height": 100.0, "targets_file": targets_file}
         for seed in range(2):
-            run = make_run(tmp_path, "dqn", 3, seed, final_targets=9.0 + seed, scenario=scenario)
-            mixed = scenario == "mixed" and seed == 1
-            env = {
-                "n_uavs": 3,
-                "width": 100.0,
-                "height": 100.0,
-                "targets_file": "large_targets.csv" if mixed else targets_file,
-            }
-            config = OmegaConf.create({"algo": {"name": "dqn"}, "env": env})
-            (run / "config.yaml").write_text(OmegaConf.to_yaml(config))
+            make_run(tmp_path, "dqn", 3, seed, final_targets=9.0 + seed, scenario=scenario,
+                     env=env if targets_file else None)  # fmt: skip
     build_report(tmp_path, algos=["dqn"], n_uavs=[3], reps=REPS)
     text = (tmp_path / "summary.md").read_text()
     sections = dict(part.split("\n", 1) for part in text.split("\n## ")[1:])
@@ -639,9 +647,8 @@ def test_summary_titles_count_each_scenarios_targets_from_its_runs_files(tmp_pat
     assert "**Success rate (all 15 found)**" in sections["paper"]
     assert "**Targets found (of 45)**" in sections["large"]
     assert "**Success rate (all 45 found)**" in sections["large"]
-    for scenario in ("mixed", "gone"):
-        assert "**Targets found**" in sections[scenario], scenario
-        assert "**Success rate (all found)**" in sections[scenario], scenario
+    assert "**Targets found**" in sections["gone"]
+    assert "**Success rate (all found)**" in sections["gone"]
 
 
 def test_summary_leaves_out_a_metric_the_sweep_cannot_define(tmp_path: Path) -> None:

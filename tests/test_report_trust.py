@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import subprocess
 import sys
 from pathlib import Path
@@ -13,9 +14,18 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
-from conf.scenario_label import check_env_name
+from benchmarks.report.build import build_report
+from benchmarks.report.cli import main
+from benchmarks.report.sweep_runs import (
+    CorruptRunError,
+    ReportError,
+    check_scenarios,
+    discover_runs,
+)
+from conf.scenario_label import check_env_name, preset_env
 from envs.config import ConfigError
 from tests.conftest import compose_config
+from tests.test_report import learning_curve, make_run
 
 ROOT = Path(__file__).resolve().parents[1]
 REPS = 50
@@ -62,3 +72,78 @@ def test_env_name_relabelling_another_preset_is_refused_naming_the_keys():
     with pytest.raises(ConfigError, match=r"env\.name=search") as caught:
         check_env_name(config, overrides)
     assert "env.detect_falloff" in str(caught.value) and "env.detect_prob" not in str(caught.value)
+
+
+def test_a_scenario_whose_cells_differ_in_env_is_refused(tmp_path, capsys):
+    """Within each cell the configs agree; across the two cells they do not."""
+    env = {**preset_env("search")["env"], "name": "custom"}  # a label of no preset
+    plain = make_run(tmp_path, "random", 3, 0, scenario="custom", env=env)
+    noisy = make_run(tmp_path, "lawnmower", 3, 0, scenario="custom", env={**env, **NOISY})
+    with pytest.raises(ReportError, match="scenario custom mixes env configs") as caught:
+        check_scenarios([r for r in discover_runs(tmp_path)])
+    message = str(caught.value)
+    assert str(plain) in message and str(noisy) in message
+    assert "env.detect_prob (0.8 vs 1.0)" in message  # the first folder's value first
+    assert main([str(tmp_path), "--reps", str(REPS)]) == 2
+    assert "mixes env configs" in capsys.readouterr().err
+    assert not (tmp_path / "summary.md").exists()
+
+
+def test_a_run_copied_from_a_variant_folder_into_the_plain_one_is_refused(tmp_path, capsys):
+    variant = "search@env.detect_prob=0.5"
+    for algo in ("random", "lawnmower"):
+        make_run(tmp_path, algo, 3, 0, scenario=variant, env={"detect_prob": 0.5})
+    assert len(build_report(tmp_path, reps=REPS).results) == 2  # where it belongs: fine
+    shutil.copytree(tmp_path / variant, tmp_path / "search")
+    assert main([str(tmp_path), "--scenarios", "search", "--reps", str(REPS)]) == 2
+    err = capsys.readouterr().err
+    assert f"{tmp_path / 'search'}/" in err and "filed under the scenario search" in err
+    assert "env.detect_prob (search: 1.0, here: 0.5)" in err
+
+
+def test_a_config_yaml_edited_after_the_run_is_refused_naming_the_folder(tmp_path):
+    run = make_run(tmp_path, "dqn", 3, 0, algo_config={"lr": 1e-4})
+    config = OmegaConf.load(run / "config.yaml")
+    config.algo.lr = 1e-3
+    (run / "config.yaml").write_text(OmegaConf.to_yaml(config))
+    with pytest.raises(CorruptRunError, match=r"config\.yaml has fingerprint") as caught:
+        build_report(tmp_path, reps=REPS)
+    assert caught.value.run_dir == run
+
+
+# -- 7: the report recomputes what it reports -----------------------------------------------
+@pytest.mark.parametrize(
+    ("edit", "named"),
+    [
+        (lambda s: s["final"].update(targets_found=14.9), "final.targets_found is 14.9"),
+        (lambda s: s["best"].update(episode_reward=1e4), "best.episode_reward is 10000.0"),
+        (lambda s: s["final"].pop("collisions"), "final.collisions is nan"),
+        (lambda s: s.update(episodes=s["episodes"] + 1), "summary.json episodes"),
+        (lambda s: s.update(updates=s["updates"] * 2), "summary.json updates"),
+    ],
+)
+def test_a_summary_disagreeing_with_eval_csv_is_refused_naming_the_field(
+    tmp_path, capsys, edit, named
+):
+    curve = learning_curve(6.0, 0).assign(out_of_bounds_steps=1.0, collisions=0.25)
+    run = make_run(tmp_path, "dqn", 3, 0, curve=curve)
+    _edit_json(run / "summary.json", edit)
+    assert main([str(tmp_path), "--reps", str(REPS)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: corrupt run folder {run}: ") and "\n" not in err
+    assert named in err and "eval.csv" in err
+
+
+def test_a_summary_within_float32_rounding_of_eval_csv_is_accepted(tmp_path):
+    run = make_run(tmp_path, "dqn", 3, 0)
+    _edit_json(run / "summary.json", lambda s: s["final"].update(
+        targets_found=s["final"]["targets_found"] * (1 + 1e-7)))  # fmt: skip
+    assert len(build_report(tmp_path, reps=REPS).results) == 1
+
+
+def test_every_committed_run_passes_the_reports_checks():
+    """The committed grids' summaries, fingerprints and scenario labels all agree."""
+    for sweep in sorted(p for p in (ROOT / "results" / "grids").iterdir() if p.is_dir()):
+        runs = discover_runs(sweep)  # raises CorruptRunError on a summary that disagrees
+        check_scenarios([r for r in runs if hasattr(r, "curve")])
+        assert runs, sweep

@@ -395,8 +395,8 @@ def test_the_report_compares_what_a_budget_is_not_its_label(tmp_path):
 
 def test_the_report_writes_nothing_into_a_folder_it_refuses(tmp_path):
     sweep = tmp_path / "sweep"
-    make_run(sweep, "dqn", 3, 0, fingerprint="a")
-    make_run(sweep, "dqn", 3, 1, fingerprint="b")
+    make_run(sweep, "dqn", 3, 0, algo_config={"lr": 1e-3})
+    make_run(sweep, "dqn", 3, 1, algo_config={"lr": 1e-4})
     with pytest.raises(ReportError, match="mixes configs"):
         build_report(sweep, algos=["dqn"], n_uavs=[3], reps=50)
     assert not (sweep / "missing.txt").exists()

@@ -28,6 +28,7 @@ from benchmarks.report.sweep_runs import (
     RunKey,
     check_budgets,
     check_fingerprints,
+    check_scenarios,
     discover_runs,
     targets_per_scenario,
 )
@@ -245,6 +246,7 @@ def build_report(
         sweep_dir, out_dir, algos, n_uavs, seeds, scenarios
     )
     check_fingerprints(finished)
+    check_scenarios(finished)
     if mixed_budgets:
         print("warning: --mixed-budgets: runs of different budgets share tables", file=sys.stderr)
     else:

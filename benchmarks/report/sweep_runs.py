@@ -12,6 +12,7 @@ sweep that mixes budgets.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import re
@@ -27,6 +28,9 @@ from omegaconf import OmegaConf
 
 from algos.registry import base_name
 from algos.training.run_folder import EVAL_COLUMNS, METRICS, RunFolder
+from benchmarks.report.run_checks import RecordProblem, check_recorded, env_identity, read_config
+from conf.run_identity import ABSENT, flatten
+from conf.scenario_label import describe, recorded_label_differences
 from envs.config import EnvConfig
 
 REQUIRED_VERSIONS = ("torch", "torchrl", "tensordict")
@@ -84,6 +88,8 @@ class FinishedRun:
     path: Path
     summary: dict[str, Any]
     curve: pd.DataFrame
+    config: dict[str, Any] = dataclasses.field(default_factory=dict, compare=False)
+    """config.yaml as recorded (checked against the summary's fingerprint)."""
 
 
 @dataclass(frozen=True)
@@ -153,7 +159,12 @@ def load_run(run_dir: Path, key: RunKey) -> FinishedRun | PartialRun | FailedRun
             f"{problem}: it was cut short after its summary was written, and its score would "
             "be wrong; re-run the cell to repair it (it resumes from its checkpoint)",
         )
-    return FinishedRun(key, run_dir, summary, curve)
+    try:
+        config = read_config(run_dir)
+        check_recorded(config, summary, curve)
+    except RecordProblem as error:
+        raise CorruptRunError(run_dir, str(error)) from error
+    return FinishedRun(key, run_dir, summary, curve, config)
 
 
 def _is_a(value: object, kind: type | tuple[type, ...]) -> bool:
@@ -247,6 +258,38 @@ def check_fingerprints(runs: Sequence[FinishedRun]) -> None:
                 f"cell {'/'.join(map(str, run.key.cell))} mixes configs: {seen.path} has "
                 f"fingerprint {seen.summary['fingerprint']}, {run.path} has "
                 f"{run.summary['fingerprint']}; re-run one of them, or report them apart"
+            )
+
+
+def check_scenarios(runs: Sequence[FinishedRun]) -> None:
+    """Refuse a scenario label whose runs have different env configs (any two of its
+    cells, not only within one), or whose config is not the one the label names
+    (`conf.scenario_label`): one label is one experiment."""
+    first: dict[str, tuple[FinishedRun, dict[str, Any]]] = {}
+    for run in runs:
+        scenario = run.key.scenario
+        if differences := recorded_label_differences(run.config, scenario):
+            raise ReportError(
+                f"{run.path} is filed under the scenario {scenario} but its config.yaml "
+                f"differs from what {scenario} names in {describe(differences, scenario)}; "
+                "move it to the folder of its own config, or re-run it"
+            )
+        env = env_identity(run.config)
+        seen, seen_env = first.setdefault(scenario, (run, env))
+        differing = [
+            k
+            for k in sorted(set(env) | set(seen_env))
+            if env.get(k, ABSENT) != seen_env.get(k, ABSENT)
+        ]
+        if differing:
+            full = flatten(seen.config), flatten(run.config)  # a default left out is shown
+            shown = ", ".join(
+                f"{k} ({json.dumps(full[0].get(k, ABSENT))} vs {json.dumps(full[1].get(k, ABSENT))})"
+                for k in differing[:4]
+            )
+            raise ReportError(
+                f"scenario {scenario} mixes env configs: {seen.path} and {run.path} differ in "
+                f"{shown}; one label is one experiment: report them apart or re-run one"
             )
 
 
