@@ -14,6 +14,7 @@ from pathlib import Path
 import pytest
 from omegaconf import OmegaConf
 
+from benchmarks.report import output_set, plots
 from benchmarks.report.build import build_report
 from benchmarks.report.cli import main
 from benchmarks.report.sweep_runs import (
@@ -147,3 +148,50 @@ def test_every_committed_run_passes_the_reports_checks():
         runs = discover_runs(sweep)  # raises CorruptRunError on a summary that disagrees
         check_scenarios([r for r in runs if hasattr(r, "curve")])
         assert runs, sweep
+
+
+# -- 8: a killed report leaves the old output set or the new one -----------------------------
+def _snapshot(folder: Path) -> dict[str, bytes]:
+    return {p.name: p.read_bytes() for p in sorted(folder.iterdir()) if p.is_file()}
+
+
+@pytest.mark.parametrize("where", ["own folder", "sweep folder"])
+def test_a_report_killed_mid_write_leaves_the_previous_set(tmp_path, monkeypatch, where):
+    sweep = tmp_path / "sweep"
+    out = tmp_path / "report" if where == "own folder" else sweep
+    for seed in (0, 1):
+        make_run(sweep, "random", 3, seed, final_targets=5.0 + seed)
+    build_report(sweep, out, reps=REPS)
+    (out / "absolute_metric.json").write_text("{}\n")  # written by other tools: kept
+    (out / "notes.txt").write_text("mine\n")
+    before = _snapshot(out)
+    make_run(sweep, "random", 3, 2, final_targets=9.0)  # the next report differs
+
+    def killed(*args, **kwargs):
+        raise KeyboardInterrupt("killed while drawing")
+
+    monkeypatch.setattr(plots, "render_fig10", killed)
+    with pytest.raises(KeyboardInterrupt):
+        build_report(sweep, out, reps=REPS)
+    assert _snapshot(out) == before
+    assert not output_set.staging_of(out).exists() and not output_set.aside_of(out).exists()
+
+    monkeypatch.undo()
+    (out / "fig9_gone.png").write_bytes(b"a scenario no longer reported")
+    build_report(sweep, out, reps=REPS)
+    after = _snapshot(out)
+    assert after["summary.md"] != before["summary.md"]
+    assert after["notes.txt"] == b"mine\n" and after["absolute_metric.json"] == b"{}\n"
+    assert "fig9_gone.png" not in after and set(after) == set(before)
+
+
+def test_a_report_killed_between_the_two_renames_gets_the_old_set_back(tmp_path):
+    out = tmp_path / "report"
+    aside, staging = output_set.aside_of(out), output_set.staging_of(out)
+    aside.mkdir()
+    (aside / "summary.md").write_text("old\n")
+    staging.mkdir()
+    (staging / "summary.md").write_text("new\n")
+    output_set.recover(out)
+    assert _snapshot(out) == {"summary.md": b"old\n"}
+    assert not aside.exists() and not staging.exists()

@@ -1,6 +1,6 @@
 """The report's assembly: the requested grid's runs, the checks before they are averaged,
-and every output file written atomically (what each holds, and the command line:
-`benchmarks.report.cli`)."""
+and the output set written whole into a staging folder and swapped in (`output_set`; what
+each file holds, and the command line: `benchmarks.report.cli`)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import pandas as pd
 from algos.registry import REFERENCES
 from algos.training.run_folder import METRICS, atomic_write_bytes
 from benchmarks.report import aggregate as aggregates
-from benchmarks.report import marl_eval, statistics
+from benchmarks.report import marl_eval, output_set, statistics
 from benchmarks.report.paper_numbers import ALGOS, N_UAVS
 from benchmarks.report.summary_table import summary_markdown
 from benchmarks.report.sweep_runs import (
@@ -251,7 +251,6 @@ def build_report(
         print("warning: --mixed-budgets: runs of different budgets share tables", file=sys.stderr)
     else:
         check_budgets(finished)
-    write_missing(out_dir, not_finished, len(finished) + len(not_finished))
     budgets = sorted({r.summary["budget"] for r in finished})
     from benchmarks.report import absolute_metric
 
@@ -265,34 +264,38 @@ def build_report(
     markdown = table4_markdown(table4, scenarios, algos, n_uavs, last_evals)
     aggregate = aggregates.aggregate_frame(results, scenarios, algos, focus, reps)
     aggregate_md = aggregates.aggregate_markdown(aggregate, algos, last_evals, reps, focus)
-    atomic_write_bytes(out_dir / "results.csv", _csv_bytes(results))
-    atomic_write_bytes(out_dir / "table4.csv", _csv_bytes(table4))
-    atomic_write_bytes(out_dir / "table4.md", markdown.encode("utf-8"))
-    summary_md = summary_markdown(
-        table4, scenarios, algos, n_uavs, last_evals, targets_per_scenario(finished)
-    )
-    atomic_write_bytes(out_dir / "summary.md", summary_md.encode("utf-8"))
-    atomic_write_bytes(out_dir / "aggregate.csv", _csv_bytes(aggregate))
-    atomic_write_bytes(out_dir / "aggregate.md", aggregate_md.encode("utf-8"))
-    budget_text = f"budget {', '.join(budgets)}"
-    for scenario in scenarios:
-        curves: dict[tuple[str, int], list[pd.DataFrame]] = {}
-        for run in finished:
-            if run.key.scenario == scenario:
-                curves.setdefault((run.key.algo, run.key.n_uavs), []).append(run.curve)
-        if not curves:
-            continue
-        title = f"{scenario}, {budget_text}"
-        fig9 = plots.render_fig9(curves, algos, n_uavs, title, reps=reps)
-        atomic_write_bytes(out_dir / f"fig9_{scenario}.png", fig9)
-        fig10 = plots.render_fig10(curves, n_uavs, title, reps=reps)
-        atomic_write_bytes(out_dir / f"fig10_{scenario}.png", fig10)
-    bounds = normalisers(results)
-    figures = aggregate_plots.render_all(
-        results, finished, bounds, scenarios, algos, budget_text, last_evals, reps
-    )
-    for name, png in figures.items():
-        atomic_write_bytes(out_dir / name, png)
-    document = marl_eval.export(finished, measured)
-    atomic_write_bytes(out_dir / marl_eval.FILE_NAME, marl_eval.dumps(document))
+    # Everything is rendered into a staging folder swapped in whole (output_set): a report
+    # killed while drawing leaves the previous set, not half of each.
+    with output_set.staged(out_dir, OUTPUT_FILES) as staging:
+        write_missing(staging, not_finished, len(finished) + len(not_finished))
+        atomic_write_bytes(staging / "results.csv", _csv_bytes(results))
+        atomic_write_bytes(staging / "table4.csv", _csv_bytes(table4))
+        atomic_write_bytes(staging / "table4.md", markdown.encode("utf-8"))
+        summary_md = summary_markdown(
+            table4, scenarios, algos, n_uavs, last_evals, targets_per_scenario(finished)
+        )
+        atomic_write_bytes(staging / "summary.md", summary_md.encode("utf-8"))
+        atomic_write_bytes(staging / "aggregate.csv", _csv_bytes(aggregate))
+        atomic_write_bytes(staging / "aggregate.md", aggregate_md.encode("utf-8"))
+        budget_text = f"budget {', '.join(budgets)}"
+        for scenario in scenarios:
+            curves: dict[tuple[str, int], list[pd.DataFrame]] = {}
+            for run in finished:
+                if run.key.scenario == scenario:
+                    curves.setdefault((run.key.algo, run.key.n_uavs), []).append(run.curve)
+            if not curves:
+                continue
+            title = f"{scenario}, {budget_text}"
+            fig9 = plots.render_fig9(curves, algos, n_uavs, title, reps=reps)
+            atomic_write_bytes(staging / f"fig9_{scenario}.png", fig9)
+            fig10 = plots.render_fig10(curves, n_uavs, title, reps=reps)
+            atomic_write_bytes(staging / f"fig10_{scenario}.png", fig10)
+        bounds = normalisers(results)
+        figures = aggregate_plots.render_all(
+            results, finished, bounds, scenarios, algos, budget_text, last_evals, reps
+        )
+        for name, png in figures.items():
+            atomic_write_bytes(staging / name, png)
+        document = marl_eval.export(finished, measured)
+        atomic_write_bytes(staging / marl_eval.FILE_NAME, marl_eval.dumps(document))
     return Report(out_dir, markdown + "\n" + aggregate_md, results, table4, aggregate, not_finished)
