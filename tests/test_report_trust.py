@@ -195,3 +195,17 @@ def test_a_report_killed_between_the_two_renames_gets_the_old_set_back(tmp_path)
     output_set.recover(out)
     assert _snapshot(out) == {"summary.md": b"old\n"}
     assert not aside.exists() and not staging.exists()
+
+
+# -- 11: --last-evals larger than a run's evaluations ---------------------------------------
+def test_last_evals_beyond_a_runs_evaluations_is_refused(tmp_path, capsys):
+    run = make_run(tmp_path, "random", 3, 0, curve=learning_curve(7.0, 0, (0, 800, 1600)))
+    assert main([str(tmp_path), "--last-evals", "100", "--reps", str(REPS)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()[-1]  # after the missing cells' lines
+    assert err == (
+        f"error: --last-evals 100: run {run} has only 3 evaluations (frame 0 included); "
+        "pass --last-evals 3 or fewer"
+    )
+    assert not (tmp_path / "summary.md").exists()
+    assert main([str(tmp_path), "--last-evals", "3", "--reps", str(REPS)]) == 0
+    assert main([str(tmp_path), "--reps", str(REPS)]) == 0  # the default takes what there is

@@ -211,6 +211,17 @@ def _select(
     return finished, not_finished, scenarios, n_uavs, algos
 
 
+def check_last_evals(runs: Sequence[FinishedRun], last_evals: int) -> None:
+    """Refuse a `--last-evals` that a run cannot give: its score would silently average
+    fewer evaluations than asked, the untrained frame-0 one among them."""
+    short = min(runs, key=lambda run: len(run.curve))
+    if len(short.curve) < last_evals:
+        raise ReportError(
+            f"--last-evals {last_evals}: run {short.path} has only {len(short.curve)} "
+            f"evaluations (frame 0 included); pass --last-evals {len(short.curve)} or fewer"
+        )
+
+
 def write_missing(out_dir: Path, not_finished: Sequence[str], expected: int) -> None:
     """missing.txt: the expected runs that are not finished, with why."""
     header = (
@@ -228,13 +239,17 @@ def build_report(
     seeds: Sequence[int] | None = None,
     scenarios: Sequence[str] | None = None,
     *,
-    last_evals: int = DEFAULT_LAST_EVALS,
+    last_evals: int | None = None,
     reps: int = statistics.DEFAULT_REPS,
     focus: str = "podqn",
     absolute: bool = False,
     mixed_budgets: bool = False,
 ) -> Report:
-    """Read the sweep, write every output into `out_dir` (default: the sweep folder)."""
+    """Read the sweep, write every output into `out_dir` (default: the sweep folder).
+
+    `last_evals` None is the default (`DEFAULT_LAST_EVALS`, all of a run's evaluations
+    where it has fewer, as a smoke budget's 3); a number asked for is refused where a run
+    has fewer evaluations (`check_last_evals`)."""
     from benchmarks.report import (  # matplotlib once there is something to draw
         aggregate_plots,
         plots,
@@ -247,6 +262,10 @@ def build_report(
     )
     check_fingerprints(finished)
     check_scenarios(finished)
+    if last_evals is None:
+        last_evals = DEFAULT_LAST_EVALS
+    else:
+        check_last_evals(finished, last_evals)
     if mixed_budgets:
         print("warning: --mixed-budgets: runs of different budgets share tables", file=sys.stderr)
     else:

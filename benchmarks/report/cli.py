@@ -6,7 +6,9 @@
                                 [--mixed-budgets]
 
 Reads every run folder `SWEEP_DIR/<scenario>/<algo>/n<n_uavs>/seed<seed>/` (summary.json,
-eval.csv; see `benchmarks.report.sweep_runs`) and writes, each atomically:
+eval.csv; see `benchmarks.report.sweep_runs`) and writes the whole set below into a
+staging folder swapped in at once (`benchmarks.report.output_set`: a killed report leaves
+the previous set or the new one; files it does not write stay):
 
 - `results.csv`: one row per finished run: its score (`last_*`: the mean of its last
   `--last-evals` evaluations, SPEC §7), its single final evaluation (`final_*`, what the
@@ -41,7 +43,11 @@ The runs of one cell must share one config fingerprint; a cell that mixes config
 raises `ReportError` naming two of its folders. All runs must share one budget, compared
 by what it is (frames collected and the frames of every evaluation), not by its label;
 `--mixed-budgets` accepts a mix on purpose. A finished run whose eval.csv / train.csv
-fall short of its summary's frames is corrupt. Nothing is written before these checks
+fall short of its summary's frames is corrupt, and so is one whose summary's final or
+best evaluation, episodes or updates disagree with eval.csv, or whose fingerprint is not
+its config.yaml's (`benchmarks.report.run_checks`). All runs of one scenario label must
+share one env config, the one the label names (`conf.scenario_label`). A `--last-evals`
+beyond a run's evaluations is refused (the default takes all of them where it has fewer). Nothing is written before these checks
 pass (missing.txt included). The expected grid is scenarios found x
 algorithms (the registry's, plus any other label found) x UAV counts ({3, 4, 5} plus any
 found) x every seed found. A corrupt run folder raises `CorruptRunError`; the CLI prints
@@ -105,8 +111,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     parser.add_argument(
         "--last-evals",
         type=_positive_int,
-        default=DEFAULT_LAST_EVALS,
-        help="a run's score is the mean of its last K evaluations (default: %(default)s)",
+        default=None,
+        help=f"a run's score is the mean of its last K evaluations (default: "
+        f"{DEFAULT_LAST_EVALS}, or all of a run's where it has fewer; a K larger than a "
+        "run's evaluations is refused)",
     )
     parser.add_argument(
         "--reps",
