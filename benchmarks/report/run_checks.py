@@ -8,7 +8,8 @@ against the CSVs are `RunFolder.incomplete`'s.
 
 A scenario label is one experiment: every run the report shows under one label has the
 env config of every other (across cells, not only within one) and the one the label
-names (`conf.scenario_label`), or the report is refused (`check_scenarios`).
+names (`conf.scenario_label`), or the report is refused (`sweep_runs.check_scenarios`,
+on `env_identity`).
 """
 
 from __future__ import annotations
@@ -71,7 +72,7 @@ def check_recorded(
         )
     final, best = summary_metrics(curve.to_dict("records"))
     last = curve.iloc[-1]
-    where = {"final": f"the last row (frame {int(last['frames'])})", "best": "best row"}
+    where = {"final": f"last row (frame {int(last['frames'])})", "best": "best row"}
     for group, computed in (("final", final), ("best", best)):
         for metric in METRICS:
             claimed = summary[group].get(metric, math.nan)  # absent: the run predates it
