@@ -28,6 +28,7 @@ from conf.checks import (
     refuse,
 )
 from conf.run_identity import folder_variant
+from conf.scenario_label import check_env_name
 from envs.config import NAME_PATTERN, ConfigError, EnvConfig
 
 LOGGERS = ("csv", "wandb", "tensorboard")
@@ -233,6 +234,7 @@ def check_before_folders(*, _root_: DictConfig) -> str:
         typed.validate()
         check_input_files(typed.env)  # the files it names, read and checked as the env will
         check_writable("out_dir", typed.out_dir)  # Hydra's mkdir would end in a traceback
+        check_env_name(OmegaConf.to_container(task, resolve=True), _root_.hydra.overrides.task)
         check_memory(typed, copies=max(len(typed.seeds), 1))
     except (ConfigError, ConfigValueError) as error:
         refuse(error)

@@ -1,6 +1,6 @@
 """The report's assembly: the requested grid's runs, the checks before they are averaged,
-and every output file written atomically (what each holds, and the command line:
-`benchmarks.report.cli`)."""
+and the output set written whole into a staging folder and swapped in (`output_set`; what
+each file holds, and the command line: `benchmarks.report.cli`)."""
 
 from __future__ import annotations
 
@@ -16,7 +16,7 @@ import pandas as pd
 from algos.registry import REFERENCES
 from algos.training.run_folder import METRICS, atomic_write_bytes
 from benchmarks.report import aggregate as aggregates
-from benchmarks.report import marl_eval, statistics
+from benchmarks.report import marl_eval, output_set, statistics
 from benchmarks.report.paper_numbers import ALGOS, N_UAVS
 from benchmarks.report.summary_table import summary_markdown
 from benchmarks.report.sweep_runs import (
@@ -28,6 +28,7 @@ from benchmarks.report.sweep_runs import (
     RunKey,
     check_budgets,
     check_fingerprints,
+    check_scenarios,
     discover_runs,
     targets_per_scenario,
 )
@@ -210,6 +211,17 @@ def _select(
     return finished, not_finished, scenarios, n_uavs, algos
 
 
+def check_last_evals(runs: Sequence[FinishedRun], last_evals: int) -> None:
+    """Refuse a `--last-evals` that a run cannot give: its score would silently average
+    fewer evaluations than asked, the untrained frame-0 one among them."""
+    short = min(runs, key=lambda run: len(run.curve))
+    if len(short.curve) < last_evals:
+        raise ReportError(
+            f"--last-evals {last_evals}: run {short.path} has only {len(short.curve)} "
+            f"evaluations (frame 0 included); pass --last-evals {len(short.curve)} or fewer"
+        )
+
+
 def write_missing(out_dir: Path, not_finished: Sequence[str], expected: int) -> None:
     """missing.txt: the expected runs that are not finished, with why."""
     header = (
@@ -227,13 +239,17 @@ def build_report(
     seeds: Sequence[int] | None = None,
     scenarios: Sequence[str] | None = None,
     *,
-    last_evals: int = DEFAULT_LAST_EVALS,
+    last_evals: int | None = None,
     reps: int = statistics.DEFAULT_REPS,
     focus: str = "podqn",
     absolute: bool = False,
     mixed_budgets: bool = False,
 ) -> Report:
-    """Read the sweep, write every output into `out_dir` (default: the sweep folder)."""
+    """Read the sweep, write every output into `out_dir` (default: the sweep folder).
+
+    `last_evals` None is the default (`DEFAULT_LAST_EVALS`, all of a run's evaluations
+    where it has fewer, as a smoke budget's 3); a number asked for is refused where a run
+    has fewer evaluations (`check_last_evals`)."""
     from benchmarks.report import (  # matplotlib once there is something to draw
         aggregate_plots,
         plots,
@@ -245,11 +261,15 @@ def build_report(
         sweep_dir, out_dir, algos, n_uavs, seeds, scenarios
     )
     check_fingerprints(finished)
+    check_scenarios(finished)
+    if last_evals is None:
+        last_evals = DEFAULT_LAST_EVALS
+    else:
+        check_last_evals(finished, last_evals)
     if mixed_budgets:
         print("warning: --mixed-budgets: runs of different budgets share tables", file=sys.stderr)
     else:
         check_budgets(finished)
-    write_missing(out_dir, not_finished, len(finished) + len(not_finished))
     budgets = sorted({r.summary["budget"] for r in finished})
     from benchmarks.report import absolute_metric
 
@@ -263,34 +283,38 @@ def build_report(
     markdown = table4_markdown(table4, scenarios, algos, n_uavs, last_evals)
     aggregate = aggregates.aggregate_frame(results, scenarios, algos, focus, reps)
     aggregate_md = aggregates.aggregate_markdown(aggregate, algos, last_evals, reps, focus)
-    atomic_write_bytes(out_dir / "results.csv", _csv_bytes(results))
-    atomic_write_bytes(out_dir / "table4.csv", _csv_bytes(table4))
-    atomic_write_bytes(out_dir / "table4.md", markdown.encode("utf-8"))
-    summary_md = summary_markdown(
-        table4, scenarios, algos, n_uavs, last_evals, targets_per_scenario(finished)
-    )
-    atomic_write_bytes(out_dir / "summary.md", summary_md.encode("utf-8"))
-    atomic_write_bytes(out_dir / "aggregate.csv", _csv_bytes(aggregate))
-    atomic_write_bytes(out_dir / "aggregate.md", aggregate_md.encode("utf-8"))
-    budget_text = f"budget {', '.join(budgets)}"
-    for scenario in scenarios:
-        curves: dict[tuple[str, int], list[pd.DataFrame]] = {}
-        for run in finished:
-            if run.key.scenario == scenario:
-                curves.setdefault((run.key.algo, run.key.n_uavs), []).append(run.curve)
-        if not curves:
-            continue
-        title = f"{scenario}, {budget_text}"
-        fig9 = plots.render_fig9(curves, algos, n_uavs, title, reps=reps)
-        atomic_write_bytes(out_dir / f"fig9_{scenario}.png", fig9)
-        fig10 = plots.render_fig10(curves, n_uavs, title, reps=reps)
-        atomic_write_bytes(out_dir / f"fig10_{scenario}.png", fig10)
-    bounds = normalisers(results)
-    figures = aggregate_plots.render_all(
-        results, finished, bounds, scenarios, algos, budget_text, last_evals, reps
-    )
-    for name, png in figures.items():
-        atomic_write_bytes(out_dir / name, png)
-    document = marl_eval.export(finished, measured)
-    atomic_write_bytes(out_dir / marl_eval.FILE_NAME, marl_eval.dumps(document))
+    # Everything is rendered into a staging folder swapped in whole (output_set): a report
+    # killed while drawing leaves the previous set, not half of each.
+    with output_set.staged(out_dir, OUTPUT_FILES) as staging:
+        write_missing(staging, not_finished, len(finished) + len(not_finished))
+        atomic_write_bytes(staging / "results.csv", _csv_bytes(results))
+        atomic_write_bytes(staging / "table4.csv", _csv_bytes(table4))
+        atomic_write_bytes(staging / "table4.md", markdown.encode("utf-8"))
+        summary_md = summary_markdown(
+            table4, scenarios, algos, n_uavs, last_evals, targets_per_scenario(finished)
+        )
+        atomic_write_bytes(staging / "summary.md", summary_md.encode("utf-8"))
+        atomic_write_bytes(staging / "aggregate.csv", _csv_bytes(aggregate))
+        atomic_write_bytes(staging / "aggregate.md", aggregate_md.encode("utf-8"))
+        budget_text = f"budget {', '.join(budgets)}"
+        for scenario in scenarios:
+            curves: dict[tuple[str, int], list[pd.DataFrame]] = {}
+            for run in finished:
+                if run.key.scenario == scenario:
+                    curves.setdefault((run.key.algo, run.key.n_uavs), []).append(run.curve)
+            if not curves:
+                continue
+            title = f"{scenario}, {budget_text}"
+            fig9 = plots.render_fig9(curves, algos, n_uavs, title, reps=reps)
+            atomic_write_bytes(staging / f"fig9_{scenario}.png", fig9)
+            fig10 = plots.render_fig10(curves, n_uavs, title, reps=reps)
+            atomic_write_bytes(staging / f"fig10_{scenario}.png", fig10)
+        bounds = normalisers(results)
+        figures = aggregate_plots.render_all(
+            results, finished, bounds, scenarios, algos, budget_text, last_evals, reps
+        )
+        for name, png in figures.items():
+            atomic_write_bytes(staging / name, png)
+        document = marl_eval.export(finished, measured)
+        atomic_write_bytes(staging / marl_eval.FILE_NAME, marl_eval.dumps(document))
     return Report(out_dir, markdown + "\n" + aggregate_md, results, table4, aggregate, not_finished)
