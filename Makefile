@@ -111,7 +111,7 @@ results-%:
 # policies and the oracle too: the normalised score's ends and the ceiling).
 PAPER_PAIRS = random $(foreach a,$(subst $(comma),$(space),$(LEARNERS)),$(a) $(a)@hparams=paper) \
     $(filter-out random,$(subst $(comma),$(space),$(shell $(PY) -m algos non-learners)))
-LEARNERS = $(shell $(PY) -m algos learners)
+LEARNERS = $(shell $(PY) -m algos q-learners)  # Table 1 fixes no on-policy values
 results-search-hparams-paper:
 	$(MAKE) reproduce SCENARIOS=search SEEDS=$(GRID_SEEDS_search) OUT=results/grids \
 	    ALGOS=$(LEARNERS) ARGS=hparams=paper REPORT=results/search-hparams-paper \
@@ -241,7 +241,7 @@ confirm: $(STAMP)
 	$(PY) -m benchmarks.confirm $(ALGO) --scenario $(or $(SCENARIO),unknown) $(ARGS)
 
 tune-all: $(STAMP)
-	$(foreach learner,$(subst $(comma),$(space),$(shell $(PY) -m algos learners)),$(MAKE) tune ALGO=$(learner) STAMP= && ) true
+	$(foreach learner,$(subst $(comma),$(space),$(shell $(PY) -m algos q-learners)),$(MAKE) tune ALGO=$(learner) STAMP= && ) true
 
 report: $(STAMP)
 	$(PY) -m benchmarks.report $(OUT)/$(BUDGET)

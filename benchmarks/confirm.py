@@ -48,7 +48,7 @@ import optuna
 import pandas as pd
 import yaml
 
-from algos.registry import LEARNERS
+from algos.registry import Q_LEARNERS  # the spaces search Q-learning fields (no PPO space yet)
 from algos.training.run_folder import RunFolder, atomic_write_text
 from benchmarks import rehome, tune, tune_identity
 
@@ -256,7 +256,7 @@ def same_protocol(algo: str, scenario: str, out: Path, name: str, overrides) -> 
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.confirm", description=__doc__)
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
-    parser.add_argument("algo", choices=LEARNERS, help="the learner whose study to confirm")
+    parser.add_argument("algo", choices=Q_LEARNERS, help="the learner whose study to confirm")
     parser.add_argument("--scenario", choices=tune.SCENARIOS, default="unknown", help="env preset")
     parser.add_argument("--top", type=int, default=3, help="best trials confirmed")
     parser.add_argument("--out", type=Path, default=Path("runs/tuning"))

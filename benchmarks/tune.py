@@ -50,7 +50,7 @@ from pathlib import Path
 import optuna
 import yaml
 
-from algos.registry import LEARNERS
+from algos.registry import Q_LEARNERS  # the spaces search Q-learning fields (no PPO space yet)
 from algos.training.run_folder import atomic_write_text
 from benchmarks.tune_identity import (
     IDENTITY,
@@ -328,7 +328,7 @@ def adopt(document: dict, defaults_dir: Path = DEFAULTS_DIR) -> Path:
 def main(argv: Sequence[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m benchmarks.tune", description=__doc__)
     parser.formatter_class = argparse.RawDescriptionHelpFormatter
-    parser.add_argument("algo", choices=LEARNERS, help="the learner to tune")
+    parser.add_argument("algo", choices=Q_LEARNERS, help="the learner to tune")
     parser.add_argument("--scenario", choices=SCENARIOS, default="search", help="env preset")
     parser.add_argument("--space", choices=SPACES, default=DEFAULT_SPACE, help="conf/tune_space/")
     parser.add_argument("--trials", type=int, default=16, help="total trials of the study")

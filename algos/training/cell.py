@@ -198,7 +198,8 @@ class Cell:
             if algo.learns:
                 self.loss_module.load_state_dict(checkpoint["loss"])
                 self.optimizer.load_state_dict(checkpoint["optimizer"])
-                self.target_updater.counter = checkpoint.get("target_counter", 0)
+                if self.target_updater is not None:  # on-policy learners keep no target net
+                    self.target_updater.counter = checkpoint.get("target_counter", 0)
             buffer_restore(self.buffer, checkpoint["buffer"])
             # The CSVs on disk may run past the checkpoint (written just before a crash
             # stopped its write): from here on they are exactly what it covers.
