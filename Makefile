@@ -227,11 +227,13 @@ results-apf: $(STAMP)
 # learner gets the same TRIALS and search space (SPACE: conf/tune_space/, wide by
 # default; search's committed studies are narrow). ARGS passes more, e.g. --adopt, or a
 # variant's fixed overrides (algo.front_end=linear), which make a study of its own.
-# `make tune-all SCENARIO=unknown TRIALS=24` runs the study of every learner in turn.
+# An exported study is extended only by naming it: RESUME=1 passes --resume $(ALGO) (a
+# variant's study: ARGS='--resume <name> algo....'). `make tune-all SCENARIO=unknown
+# TRIALS=24 [RESUME=1]` runs the study of every Q-learner in turn.
 tune: $(STAMP)
-	@test -n "$(ALGO)" || { echo "usage: make tune ALGO=<learner> [SCENARIO=search] [TRIALS=16] [JOBS=2] [SPACE=wide] [ARGS=...]"; exit 2; }
+	@test -n "$(ALGO)" || { echo "usage: make tune ALGO=<learner> [SCENARIO=search] [TRIALS=16] [JOBS=2] [SPACE=wide] [RESUME=1] [ARGS=...]"; exit 2; }
 	$(PY) -m benchmarks.tune $(ALGO) --scenario $(or $(SCENARIO),search) --trials $(TRIALS) \
-	    --jobs $(JOBS) $(if $(SPACE),--space $(SPACE)) $(ARGS)
+	    --jobs $(JOBS) $(if $(SPACE),--space $(SPACE)) $(if $(RESUME),--resume $(ALGO)) $(ARGS)
 
 # A finished study's top trials and the incumbent retrained on fresh seeds 200-202
 # (benchmarks/confirm.py); ARGS=--adopt makes the winner the scenario's defaults when a
