@@ -68,12 +68,12 @@ class PPOConfig(AlgoConfig):
     epochs: int = 5
     """Passes over each collected batch."""
     minibatches: int = 4
-    """Minibatches per pass: each holds num_envs * t_limit / minibatches env frames."""
+    """Minibatches per pass: each holds a quarter of the batch's frames by default."""
     num_envs: int = 200
-    """Envs collected side by side, each for one episode's t_limit steps: a batch is
-    num_envs * t_limit frames (10,000 at the default, so 80,000 and 5,000,000 frames are
-    whole numbers of batches); replaces budget.num_envs for this learner, capped at
-    budget.total_frames / t_limit (a budget smaller than one batch is one batch)."""
+    """At most this many envs collected side by side, each for one episode's t_limit steps
+    (replaces budget.num_envs for this learner): the batch is the most envs up to it whose
+    episodes divide the evaluation interval, so evaluations fall where every learner's do
+    (`conf.resources.collection_envs`: 80 envs at the default budget, 200 at budget=paper)."""
     hidden: int = 64
     """Width of both hidden layers of the policy and of the critic."""
     activation: str = "tanh"

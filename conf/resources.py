@@ -68,13 +68,20 @@ def gib(n_bytes: float) -> str:
 
 
 def collection_envs(cfg: Any) -> int:
-    """Envs a batch collects side by side: `budget.num_envs`, or an on-policy learner's
-    own `algo.num_envs` (hundreds: SPEC §10), capped so that one batch never holds more
-    frames than the whole budget (`budget=smoke`'s 1,600 frames are one batch of 32 envs:
-    every learner still collects exactly the budget's frames)."""
+    """Envs a batch collects side by side: `budget.num_envs`, or for an on-policy learner
+    (SPEC §10) the most envs, up to its `algo.num_envs`, whose episodes divide the
+    evaluation interval (`budget.eval_every / env.t_limit` episodes) and fit the budget.
+
+    Evaluations fall on batch boundaries, so this evaluates an on-policy learner at
+    exactly the frames every other learner is evaluated at (the report refuses to pool
+    runs of other schedules): 80 envs at the default budget (eval every 4,000 frames), 200
+    at `budget=paper` (every 50,000), 16 at `budget=smoke`."""
     if not hasattr(cfg.algo, "num_envs"):
         return cfg.budget.num_envs
-    return max(min(cfg.algo.num_envs, cfg.budget.total_frames // cfg.env.t_limit), 1)
+    t_limit = cfg.env.t_limit
+    interval = max(cfg.budget.eval_every // t_limit, 1)
+    most = max(min(cfg.algo.num_envs, interval, cfg.budget.total_frames // t_limit), 1)
+    return next(envs for envs in range(most, 0, -1) if interval % envs == 0)
 
 
 def estimate_memory(cfg: Any, copies: int = 1) -> MemoryEstimate:

@@ -88,11 +88,20 @@ def test_advantages_expand_the_env_flags_and_scale_rewards_inside_the_loss_only(
     assert torch.equal(out["next", "agents", "reward"], reward)
 
 
-def test_a_budget_smaller_than_one_batch_is_one_batch_of_the_budgets_frames():
-    cfg = compose_config("algo=ippo", "budget=smoke")
-    assert components.collection_envs(cfg) == 1600 // cfg.env.t_limit
-    assert components.collection_envs(compose_config("algo=ippo")) == 200
-    assert components.collection_envs(compose_config("algo=dqn", "budget=smoke")) == 8
+@pytest.mark.parametrize(
+    ("budget", "envs"), [("default", 80), ("paper", 200), ("smoke", 16), ("long", 160)]
+)
+def test_a_batch_ends_where_every_learner_is_evaluated(budget, envs):
+    """The most envs up to algo.num_envs (200) whose episodes divide the evaluation
+    interval: eval_every 4,000 frames = 80 episodes, 50,000 = 1,000, 800 = 16, 8,000 = 160."""
+    cfg = compose_config("algo=ippo", f"budget={budget}")
+    assert components.collection_envs(cfg) == envs
+    assert components.collection_envs(compose_config("algo=dqn", f"budget={budget}")) == (
+        cfg.budget.num_envs
+    )
+    assert components.collection_envs(compose_config("algo=ippo", "algo.num_envs=7")) == 5
+    one_batch = compose_config("algo=ippo", "budget.total_frames=1000", "budget.eval_every=4000")
+    assert components.collection_envs(one_batch) == 20  # never more than the whole budget
 
 
 @pytest.mark.slow

@@ -296,13 +296,14 @@ def measure_on_policy_cell(
     algo_name: str, n_uavs: int, threads: int, n_batches: int, seed: int = 0,
     overrides: Sequence[str] = (),
 ) -> dict[str, Any]:  # fmt: skip
-    """An on-policy learner's batches as `train` runs them: collect num_envs x t_limit
-    frames, then its PPO epochs (`algos.training.on_policy.ppo_update`), each timed."""
+    """An on-policy learner's batches as `train` runs them at `budget=paper` (200 envs):
+    collect num_envs x t_limit frames, then its PPO epochs
+    (`algos.training.on_policy.ppo_update`), each timed."""
     from algos.training.on_policy import ppo_update
 
     cfg = compose_config(
         f"algo={algo_name}", f"env.n_uavs={n_uavs}", f"threads={threads}", f"seed={seed}",
-        *overrides,
+        "budget=paper", *overrides,  # the scale they are built for: 200 envs per batch
     )  # fmt: skip
     cfg.validate()
     torch.manual_seed(cfg.seed)
