@@ -698,3 +698,26 @@ def test_a_variant_label_without_runs_is_refused_by_name(tmp_path: Path) -> None
     make_run(tmp_path, "dqn", 3, 0, final_targets=12.0)
     with pytest.raises(report.ReportError, match=r"no finished run of \['dqn@algo.lr=0.5'\]"):
         build_report(tmp_path, algos=["dqn", "dqn@algo.lr=0.5"], n_uavs=[3], reps=REPS)
+
+
+def test_summary_leads_with_the_absolute_metric_and_says_which_runs_lack_it(tmp_path: Path):
+    """Where runs measured the absolute metric, summary.md's first table is it (SPEC §10);
+    a row whose runs predate it says 'not measured', one with some runs says how many,
+    and the marks compare with random's absolute mean."""
+    absolute = {"random": 6.0, "dqn": 12.0}
+    for algo, value in (("random", 7.0), ("dqn", 13.0), ("vdn", 11.0)):
+        for seed in range(3):
+            run = make_run(tmp_path, algo, 3, seed, final_targets=value, scenario="unknown")
+            if algo in absolute and not (algo == "dqn" and seed == 2):
+                summary = json.loads((run / "summary.json").read_text())
+                summary["absolute"] = {"episodes": 200, "targets_found": absolute[algo] + seed}
+                (run / "summary.json").write_text(json.dumps(summary))
+    build_report(tmp_path, algos=["random", "dqn", "vdn"], n_uavs=[3], reps=REPS)
+    text = (tmp_path / "summary.md").read_text()
+    first = text.split("\n**")[1]
+    assert first.startswith("Targets found (of 15) on fresh episodes (absolute metric")
+    rows = {line.split(" | ")[0][2:]: line for line in first.splitlines() if line.startswith("| ")}
+    assert rows["VDN"] == "| VDN | not measured | 0 of 3 |"
+    assert "12.50 [" in rows["DQN"] and "(2 of 3 runs)" in rows["DQN"] and "↑" in rows["DQN"]
+    assert "7.00 [" in rows["Random"] and rows["Random"].endswith("| 3 |")
+    assert "**Targets found (of 15)**" in text  # the last-5 score stays beside it

@@ -19,6 +19,13 @@ from algos.registry import LEARNERS
 from benchmarks.report.paper_numbers import display_name
 from benchmarks.report.table4 import NORMALISED, format_cell
 
+ABSOLUTE_TITLE = (
+    "Targets found{of} on fresh episodes (absolute metric: each run's best policy on "
+    "its own fresh evaluation episodes; the headline where layouts are drawn)"
+)
+"""The first table of a scenario where runs measured the absolute metric (SPEC §10):
+the last-k score replays one fixed set of evaluation episodes per seed, the absolute
+metric fresh ones, ten times as many."""
 SUMMARY_METRICS = (
     ("targets_found", "Targets found{of}", 2),
     (NORMALISED, "Normalised score (0 = random, 1 = best reference)", 2),
@@ -67,15 +74,19 @@ def summary_markdown(
         f"Each run's score is the mean of its last {last_evals} greedy evaluations; cells "
         "are mean [95% stratified-bootstrap CI of the mean] over seeds (rliable). A "
         "learner's targets found is marked ↑ (↓) when its whole CI lies above (below) "
-        "random's mean in the same cell. Full tables: table4.md.",
+        "random's mean in the same cell. Where runs measured it, the first table is the "
+        "absolute metric; a row marked '(k of m runs)' or 'not measured' has runs that "
+        "predate it. Full tables: table4.md.",
     ]
 
     def frame_of(scenario: str, n: int, metric: str) -> pd.DataFrame:
         return full.loc[(scenario, n, "last", metric)]
 
-    def random_mean(scenario: str, n: int) -> float | None:
-        frame = frame_of(scenario, n, "targets_found")
-        return frame.loc["mean", "random"] if "random" in frame.columns else None
+    def random_mean(scenario: str, n: int, evaluation: str = "last") -> float | None:
+        frame = full.loc[(scenario, n, evaluation, "targets_found")]
+        if "random" not in frame.columns or not frame.loc["n_seeds", "random"]:
+            return None
+        return frame.loc["mean", "random"]
 
     for scenario in scenarios:
         present = [n for n in n_uavs if any(frame_of(scenario, n, "targets_found").loc["n_seeds"])]
@@ -83,18 +94,39 @@ def summary_markdown(
             continue
         lines += ["", f"## {scenario}"]
         count = (n_targets or {}).get(scenario)
-        for metric, template, digits in SUMMARY_METRICS:
+        tables = [
+            ("last", metric, template, digits) for metric, template, digits in SUMMARY_METRICS
+        ]
+        if any(
+            any(full.loc[(scenario, n, "absolute", "targets_found")].loc["n_seeds"])
+            for n in present
+        ):
+            tables.insert(0, ("absolute", "targets_found", ABSOLUTE_TITLE, 2))
+        for evaluation, metric, template, digits in tables:
             title = template.format(
                 of=f" (of {count})" if count else "", n=f" {count}" if count else ""
             )
             rows = []
             for algo in algos:
-                cells = [frame_of(scenario, n, metric)[algo] for n in present]
+                cells = [full.loc[(scenario, n, evaluation, metric)][algo] for n in present]
+                runs = [frame_of(scenario, n, "targets_found")[algo]["n_seeds"] for n in present]
                 if not any(c["n_seeds"] for c in cells):
+                    if evaluation == "absolute" and any(runs):
+                        seeds = " / ".join(str(int(r)) for r in runs)
+                        rows.append(  # said, never silently left out (SPEC §10)
+                            f"| {display_name(algo)} | "
+                            + " | ".join("not measured" for _ in present)
+                            + f" | 0 of {seeds} |"
+                        )
                     continue  # no runs, or a metric undefined here (no random / reference)
                 texts = [format_cell(c, digits, with_std=False) for c in cells]
+                if evaluation == "absolute":  # some runs predate the metric: say how many
+                    texts = [
+                        t if c["n_seeds"] == r else f"{t} ({int(c['n_seeds'])} of {int(r)} runs)"
+                        for t, c, r in zip(texts, cells, runs, strict=True)
+                    ]
                 if metric == "targets_found":
-                    randoms = [random_mean(scenario, n) for n in present]
+                    randoms = [random_mean(scenario, n, evaluation) for n in present]
                     marks = [versus_random(algo, c, r) for c, r in zip(cells, randoms, strict=True)]
                     texts = [t + m for t, m in zip(texts, marks, strict=True)]
                 seeds = " / ".join(str(c["n_seeds"]) for c in cells)
