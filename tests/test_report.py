@@ -721,3 +721,23 @@ def test_summary_leads_with_the_absolute_metric_and_says_which_runs_lack_it(tmp_
     assert "12.50 [" in rows["DQN"] and "(2 of 3 runs)" in rows["DQN"] and "↑" in rows["DQN"]
     assert "7.00 [" in rows["Random"] and rows["Random"].endswith("| 3 |")
     assert "**Targets found (of 15)**" in text  # the last-5 score stays beside it
+
+
+def test_score_against_compute_lists_each_learners_cpu_seconds_and_draws_them(tmp_path: Path):
+    """score_vs_compute.md / .csv: per cell, the median over seeds of a seed's final
+    wall_time_s (its CPU-seconds) beside its score; learners only in the table, the
+    non-learners drawn as lines in the figure."""
+    for seed in range(3):
+        make_run(tmp_path, "random", 3, seed, final_targets=7.0, scenario="search")
+        curve = learning_curve(12.0, seed)
+        curve["wall_time_s"] = curve["frames"] / 100 * (seed + 1)  # 3 seeds: 1x, 2x, 3x
+        make_run(tmp_path, "dqn", 3, seed, curve=curve, scenario="search")
+    build_report(tmp_path, algos=["random", "dqn"], n_uavs=[3], reps=REPS)
+    frame = pd.read_csv(tmp_path / "score_vs_compute.csv")
+    dqn = frame[frame.algo == "dqn"].iloc[0]
+    last_frame = float(curve["frames"].iloc[-1])
+    assert dqn["cpu_s_per_seed"] == pytest.approx(last_frame / 100 * 2, abs=0.1)  # the median
+    assert dqn["seeds"] == 3 and dqn["last_score"] > 7
+    text = (tmp_path / "score_vs_compute.md").read_text()
+    assert "| DQN | smoke |" in text and "| Random |" not in text
+    assert (tmp_path / "score_vs_compute_search.png").stat().st_size > 10_000

@@ -16,7 +16,7 @@ import pandas as pd
 from algos.registry import REFERENCES
 from algos.training.run_folder import METRICS, atomic_write_bytes
 from benchmarks.report import aggregate as aggregates
-from benchmarks.report import marl_eval, output_set, statistics
+from benchmarks.report import compute, marl_eval, output_set, statistics
 from benchmarks.report.paper_numbers import ALGOS, N_UAVS
 from benchmarks.report.summary_table import summary_markdown
 from benchmarks.report.sweep_runs import (
@@ -52,6 +52,9 @@ OUTPUT_FILES = (
     "fig10_<scenario>.png",
     "performance_profile.png",
     "sample_efficiency.png",
+    "score_vs_compute.csv",
+    "score_vs_compute.md",
+    "score_vs_compute_<scenario>.png",
     marl_eval.FILE_NAME,
     "missing.txt",
 )
@@ -309,6 +312,13 @@ def build_report(
             atomic_write_bytes(staging / f"fig9_{scenario}.png", fig9)
             fig10 = plots.render_fig10(curves, n_uavs, title, reps=reps)
             atomic_write_bytes(staging / f"fig10_{scenario}.png", fig10)
+            png = compute.render_score_vs_compute(finished, scenario, algos, n_uavs)
+            if png is not None:
+                atomic_write_bytes(staging / f"score_vs_compute_{scenario}.png", png)
+        cost = compute.compute_frame(results)
+        atomic_write_bytes(staging / "score_vs_compute.csv", _csv_bytes(cost))
+        cost_md = compute.compute_markdown(cost, algos, last_evals)
+        atomic_write_bytes(staging / "score_vs_compute.md", cost_md.encode("utf-8"))
         bounds = normalisers(results)
         figures = aggregate_plots.render_all(
             results, finished, bounds, scenarios, algos, budget_text, last_evals, reps
