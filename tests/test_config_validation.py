@@ -35,6 +35,8 @@ ACCEPTED = {
     ("algo", "gamma", 0): "a myopic learner",
     ("algo", "eps_min", 0): "greedy after annealing",
     ("algo", "updates_per_episode", 0): "collect without updating (a throughput check)",
+    ("algo", "gae_lambda", 0): "one-step TD advantages (PPO)",
+    ("algo", "entropy_coef", 0): "no entropy bonus (PPO)",
     # env: off switches and free reward weights.
     ("env", "rho0", 0): "no potential field range",
     ("env", "mu", 0): "no repulsion",

@@ -7,7 +7,6 @@ import torch
 from tensordict import TensorDict
 from torchrl.envs import ExplorationType, set_exploration_type
 
-import algos.training.cell as cell_module
 import algos.training.trainer as trainer
 from algos.networks import ACTION_KEY, ACTION_VALUE_KEY, OBS_KEY
 from algos.ppo import VALUE_KEY, PPOConfig
@@ -16,7 +15,7 @@ from algos.training import components
 from algos.training.on_policy import advantages
 from envs import UAVSearchEnv
 from tests.conftest import compose_config
-from tests.test_train import metrics_only, read_csv
+from tests.test_train import interrupted_then_resumed, metrics_only, read_csv
 
 SMALL = ["budget=smoke", "budget.total_frames=3200", "budget.eval_every=800",
          "budget.checkpoint_every=800", "algo.num_envs=16"]  # fmt: skip
@@ -119,25 +118,7 @@ def test_ippo_learns_on_search_with_a_fixed_seed(tmp_path):
 
 @pytest.mark.parametrize("name", ON_POLICY)
 def test_interrupted_run_resumes_to_the_uninterrupted_result(name, tmp_path, monkeypatch):
-    overrides = [f"algo={name}", *SMALL]
-    reference = trainer.train(compose_config(*overrides), tmp_path / "reference")
-    real_evaluate = cell_module.evaluate
-    calls = {"n": 0}
-
-    def crash_on_fourth_evaluation(*args, **kwargs):
-        calls["n"] += 1
-        if calls["n"] == 4:  # frames=2400: after the checkpoint at 1600, before 2400's
-            raise KeyboardInterrupt
-        return real_evaluate(*args, **kwargs)
-
-    monkeypatch.setattr(cell_module, "evaluate", crash_on_fourth_evaluation)
-    with pytest.raises(KeyboardInterrupt):
-        trainer.train(compose_config(*overrides), tmp_path / "resumed")
-    monkeypatch.setattr(cell_module, "evaluate", real_evaluate)
-    resumed = trainer.train(compose_config(*overrides), tmp_path / "resumed")
-    assert metrics_only(read_csv(tmp_path / "resumed" / "eval.csv")) == metrics_only(
-        read_csv(tmp_path / "reference" / "eval.csv")
-    )
+    reference, resumed = interrupted_then_resumed([f"algo={name}", *SMALL], tmp_path, monkeypatch)
     assert resumed["final"] == reference["final"] and resumed["updates"] == reference["updates"]
 
 

@@ -434,6 +434,9 @@ def test_cli_prints_the_markdown_table(tmp_path: Path, capsys: pytest.CaptureFix
         "fig10_paper.png",
         "marl_eval.json",
         "missing.txt",
+        "score_vs_compute.csv",
+        "score_vs_compute.md",
+        "score_vs_compute_paper.png",
     }  # no random or reference runs: no normalised score, so no rliable figures
 
 

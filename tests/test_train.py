@@ -93,15 +93,11 @@ def test_seeded_runs_reproduce_exactly(tmp_path):
     assert first["final"] == second["final"]
 
 
-@pytest.mark.parametrize("algo", ["podqn", "dqn"])
-def test_interrupted_run_resumes_to_the_uninterrupted_result(algo, tmp_path, monkeypatch):
-    # 2 updates per episode instead of PODQN's 8: what resumes (buffer, optimiser, target
-    # network, RNG streams) is the same at any count, and the test is a third as long.
-    overrides = [f"algo={algo}", "budget=smoke", "budget.total_frames=3200",
-                 "budget.eval_every=800", "budget.checkpoint_every=800",
-                 "algo.updates_per_episode=2"]  # fmt: skip
+def interrupted_then_resumed(overrides, tmp_path, monkeypatch) -> tuple[dict, dict]:
+    """(uninterrupted summary, summary of the same run crashed at its fourth evaluation
+    and resumed), having checked that both end with the same eval.csv and, bit for bit,
+    the same weights. `overrides` must checkpoint and evaluate every 800 frames."""
     reference = trainer.train(compose_config(*overrides), tmp_path / "reference")
-
     real_evaluate = cell_module.evaluate
     calls = {"n": 0}
 
@@ -120,15 +116,25 @@ def test_interrupted_run_resumes_to_the_uninterrupted_result(algo, tmp_path, mon
     ]  # fmt: skip
     monkeypatch.setattr(cell_module, "evaluate", real_evaluate)
     resumed = trainer.train(compose_config(*overrides), tmp_path / "resumed")
-
     assert metrics_only(read_csv(tmp_path / "resumed" / "eval.csv")) == metrics_only(
         read_csv(tmp_path / "reference" / "eval.csv")
     )
-    assert resumed["final"] == reference["final"]
     ref_state = torch.load(tmp_path / "reference" / "checkpoint.pt", weights_only=True)
     new_state = torch.load(tmp_path / "resumed" / "checkpoint.pt", weights_only=True)
     for key, value in ref_state["loss"].items():
         torch.testing.assert_close(new_state["loss"][key], value, rtol=0, atol=0)
+    return reference, resumed
+
+
+@pytest.mark.parametrize("algo", ["podqn", "dqn"])
+def test_interrupted_run_resumes_to_the_uninterrupted_result(algo, tmp_path, monkeypatch):
+    # 2 updates per episode instead of PODQN's 8: what resumes (buffer, optimiser, target
+    # network, RNG streams) is the same at any count, and the test is a third as long.
+    overrides = [f"algo={algo}", "budget=smoke", "budget.total_frames=3200",
+                 "budget.eval_every=800", "budget.checkpoint_every=800",
+                 "algo.updates_per_episode=2"]  # fmt: skip
+    reference, resumed = interrupted_then_resumed(overrides, tmp_path, monkeypatch)
+    assert resumed["final"] == reference["final"]
 
 
 def test_finished_run_is_skipped_and_left_untouched(tmp_path, capsys):
