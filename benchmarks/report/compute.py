@@ -2,7 +2,9 @@
 
 Every evaluation row of eval.csv records `wall_time_s`, the seed's collection and update
 time so far (evaluation excluded; for seeds trained side by side, its collection plus
-its share of the stacked updates), on one core per job. The figure draws each learner's
+its share of the stacked updates): wall clock of a one-thread job, so core-seconds
+where the job had its core to itself and more where jobs shared cores (a grid run with
+more jobs than cores, or beside other work, reads slower than it is). The figure draws each learner's
 mean targets found over seeds at each evaluation against the median of those seconds
 (log scale), one panel per UAV count; non-learners cost no training, so they are
 horizontal lines at their score. The table gives, per learner and UAV count, the
@@ -32,7 +34,7 @@ def _learns(algo: str) -> bool:
 
 def compute_frame(results: pd.DataFrame) -> pd.DataFrame:
     """One row per (scenario, n_uavs, algo) cell of `results` (build.results_frame):
-    seeds, frames, the median CPU-seconds per seed and the mean scores."""
+    seeds, frames, the median core-seconds per seed and the mean scores."""
     rows = []
     for (scenario, n_uavs, algo), cell in results.groupby(["scenario", "n_uavs", "algo"]):
         rows.append(
@@ -52,13 +54,13 @@ def compute_frame(results: pd.DataFrame) -> pd.DataFrame:
 
 
 def compute_markdown(frame: pd.DataFrame, algos: Sequence[str], last_evals: int) -> str:
-    """score_vs_compute.md: per scenario and UAV count, the learners by CPU-seconds."""
+    """score_vs_compute.md: per scenario and UAV count, the learners by core-seconds."""
     lines = [
         "# Score against compute",
         "",
-        "CPU-s per seed: the median over seeds of a seed's collection and update time on "
-        "one core (evaluation excluded; seeds trained side by side count their share of "
-        f"the stacked updates). Score: mean over seeds of the last {last_evals} "
+        "Core-s per seed: the median over seeds of a seed's collection and update time "
+        "(wall clock of a one-thread job, evaluation excluded; seeds trained side by side "
+        "count their share of the stacked updates; inflated where jobs shared cores). Score: mean over seeds of the last {last_evals} "
         "evaluations; absolute: the best policy on fresh episodes, where measured.",
     ]
     order = {algo: index for index, algo in enumerate(algos)}
@@ -67,7 +69,7 @@ def compute_markdown(frame: pd.DataFrame, algos: Sequence[str], last_evals: int)
         if learners.empty:
             continue
         lines += ["", f"## {scenario}, {n_uavs} UAVs", ""]
-        lines += ["| Algorithm | Budget | Frames | CPU-s per seed | Score | Absolute | Seeds |"]
+        lines += ["| Algorithm | Budget | Frames | Core-s per seed | Score | Absolute | Seeds |"]
         lines += ["|---|---|---|---|---|---|---|"]
         for _, row in learners.sort_values("algo", key=lambda s: s.map(order)).iterrows():
             absolute = row["absolute_targets_found"]
@@ -111,7 +113,7 @@ def render_score_vs_compute(
                       label=label)  # fmt: skip
         axes.set_xscale("log")
         axes.set_title(f"{n} UAVs")
-        axes.set_xlabel("CPU-seconds per seed (one core)")
+        axes.set_xlabel("core-seconds per seed (one-thread job)")
         axes.grid(alpha=0.3)
     axes_row[0].set_ylabel("targets found (mean over seeds)")
     handles = {}  # one entry per label, whichever panel drew it
