@@ -27,6 +27,17 @@ env:
   r_move: 1.0
   r_out: 10.0
   r_col: 10.0
+  detect_prob: 1.0
+  detect_falloff: 0.0
+  false_alarm_prob: 0.0
+  comm_range: null
+  comm_delay: 0
+  wind_speed: 0.0
+  wind_direction: null
+  wind_gust: 0.0
+  obstacles_file: ''
+  a_obs: 5.0
+  r_obs: 10.0
 algo:
   name: random
 budget:
@@ -38,14 +49,18 @@ budget:
   eps_anneal_frames: 40000
   learning_starts: 1600
   checkpoint_every: 20000
+  absolute_episodes: 200
 logger:
   name: csv
   project: uav-search-bench
   wandb_mode: offline
 seed: 3
 device: cpu
-out_dir: runs
+out_dir: results/grids
 threads: 1
 progress: false
 overwrite: false
+compile_env: false
+compile_update: false
+stack_update: auto
 seeds: []
