@@ -22,7 +22,7 @@ space  := $(subst ,, )
 TRIALS ?= 16
 
 .PHONY: install test lint format demo bench-env bench-scale bench-train bench-compile smoke reproduce report tune lock clean benchmarl \
-	results-search-hparams-paper ablate tune-all confirm results-long results-apf ablate-memory ablate-tuned
+	results-search-hparams-paper results-paper-budget ablate tune-all confirm results-long results-apf ablate-memory ablate-tuned
 
 install: $(STAMP)
 
@@ -104,6 +104,16 @@ results-%:
 	$(MAKE) reproduce SCENARIOS=$* SEEDS=$(GRID_SEEDS_$*) OUT=results/grids REPORT=results/$* \
 	    $(if $(GRID_UAVS_$*),UAVS=$(GRID_UAVS_$*)) \
 	    REPORT_ARGS='--algos $(shell $(PY) -m algos all) $(call SEARCH_VALUE_ROWS,$*)$(if $(GRID_UAVS_$*), --n-uavs $(subst $(comma),$(space),$(GRID_UAVS_$*)))'
+
+# SPEC §10: the on-policy learners at the paper's budget (5,000,000 frames per seed, 200
+# envs per batch) on `unknown`, reported as their own budget in results/paper-budget/
+# (never pooled with the default's). The references need no such run: they do not learn,
+# and their absolute metric is measured on the same fresh episodes at any budget.
+PAPER_BUDGET_SEEDS ?= 0,1,2
+results-paper-budget:
+	$(MAKE) reproduce SCENARIOS=unknown ALGOS=$(shell $(PY) -m algos on-policy) BUDGET=paper \
+	    SEEDS=$(PAPER_BUDGET_SEEDS) UAVS=3,4,5 OUT=results/grids REPORT=results/paper-budget \
+	    REPORT_ARGS='--algos $(shell $(PY) -m algos on-policy)'
 
 # `search` once more with the paper's Table 1 settings (`hparams=paper`), learners only:
 # each lands in <algo>@hparams=paper/ beside the tuned cell, and the report in

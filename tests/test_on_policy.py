@@ -14,7 +14,7 @@ from algos.registry import ALGORITHMS, LEARNERS, ON_POLICY, Q_LEARNERS
 from algos.training import components
 from algos.training.on_policy import advantages
 from envs import UAVSearchEnv
-from tests.conftest import compose_config
+from tests.conftest import compose_config, dry_run_commands, make_dry_run
 from tests.test_train import interrupted_then_resumed, metrics_only, read_csv
 
 SMALL = ["budget=smoke", "budget.total_frames=3200", "budget.eval_every=800",
@@ -133,3 +133,13 @@ def test_seeds_side_by_side_equal_single_runs(tmp_path):
     assert metrics_only(read_csv(tmp_path / "pair" / "seed1" / "eval.csv")) == metrics_only(
         read_csv(tmp_path / "single" / "eval.csv")
     )
+
+
+def test_the_paper_budget_grid_trains_the_on_policy_learners_and_reports_them_apart():
+    train, report = (
+        c for c in dry_run_commands(make_dry_run("results-paper-budget")) if "benchmarks." in c
+    )
+    assert "algo=ippo,mappo env=unknown" in train and "budget=paper" in train
+    assert "out_dir=results/grids" in train and "'seeds=[0,1,2]'" in train
+    assert "-m benchmarks.report results/grids/paper --seeds 0 1 2" in report
+    assert report.endswith("--scenarios unknown --out results/paper-budget --algos ippo,mappo")
