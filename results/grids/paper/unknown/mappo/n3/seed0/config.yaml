@@ -1,0 +1,79 @@
+env:
+  name: unknown
+  n_uavs: 3
+  width: 50.0
+  height: 50.0
+  speed: 1.0
+  t_limit: 50
+  sensor_range: 7.5
+  rho0: 3.0
+  mu: 0.8
+  d_min: 0.5
+  apf: true
+  collision_distance: 1.0
+  spawn: random
+  targets_file: ''
+  layout: shifted
+  target_jitter: 2.0
+  target_speed: 0.0
+  obs: paper
+  agent_id: false
+  a_t: 10.0
+  a_out: 3.0
+  a_move: 1.0
+  a_col: 5.0
+  r_t: 10.0
+  r_all: 10.0
+  r_move: 1.0
+  r_out: 10.0
+  r_col: 10.0
+  detect_prob: 1.0
+  detect_falloff: 0.0
+  false_alarm_prob: 0.0
+  comm_range: null
+  comm_delay: 0
+  wind_speed: 0.0
+  wind_direction: null
+  wind_gust: 0.0
+  obstacles_file: ''
+  a_obs: 5.0
+  r_obs: 10.0
+algo:
+  name: mappo
+  lr: 0.001
+  gamma: 0.99
+  gae_lambda: 0.95
+  clip_epsilon: 0.2
+  entropy_coef: 0.01
+  critic_coef: 1.0
+  epochs: 5
+  minibatches: 4
+  num_envs: 200
+  hidden: 64
+  activation: tanh
+  reward_scale: 0.01
+  grad_clip: 1.0
+budget:
+  name: paper
+  total_frames: 5000000
+  num_envs: 16
+  eval_every: 50000
+  eval_episodes: 20
+  eps_anneal_frames: 500000
+  learning_starts: 1600
+  checkpoint_every: 0
+  absolute_episodes: 200
+logger:
+  name: csv
+  project: uav-search-bench
+  wandb_mode: offline
+seed: 0
+device: cpu
+out_dir: results/grids
+threads: 1
+progress: false
+overwrite: false
+compile_env: false
+compile_update: false
+stack_update: auto
+seeds: []
