@@ -107,13 +107,15 @@ results-%:
 
 # SPEC §10: the on-policy learners at the paper's budget (5,000,000 frames per seed, 200
 # envs per batch) on `unknown`, reported as their own budget in results/paper-budget/
-# (never pooled with the default's). The references need no such run: they do not learn,
-# and their absolute metric is measured on the same fresh episodes at any budget.
+# (never pooled with the default's), beside random, the references and the oracle at the
+# same budget (SPEC §9: in every table). Those do not learn but still collect every frame:
+# about 9 minutes per seed here, most of this grid's cost.
 PAPER_BUDGET_SEEDS ?= 0,1,2
+PAPER_BUDGET_ALGOS = $(shell $(PY) -m algos on-policy),$(shell $(PY) -m algos non-learners)
 results-paper-budget:
-	$(MAKE) reproduce SCENARIOS=unknown ALGOS=$(shell $(PY) -m algos on-policy) BUDGET=paper \
+	$(MAKE) reproduce SCENARIOS=unknown ALGOS=$(PAPER_BUDGET_ALGOS) BUDGET=paper \
 	    SEEDS=$(PAPER_BUDGET_SEEDS) UAVS=3,4,5 OUT=results/grids REPORT=results/paper-budget \
-	    REPORT_ARGS='--algos $(shell $(PY) -m algos on-policy)'
+	    REPORT_ARGS='--algos $(PAPER_BUDGET_ALGOS)'
 
 # `search` once more with the paper's Table 1 settings (`hparams=paper`), learners only:
 # each lands in <algo>@hparams=paper/ beside the tuned cell, and the report in

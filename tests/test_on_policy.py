@@ -10,7 +10,7 @@ from torchrl.envs import ExplorationType, set_exploration_type
 import algos.training.trainer as trainer
 from algos.networks import ACTION_KEY, ACTION_VALUE_KEY, OBS_KEY
 from algos.ppo import VALUE_KEY, PPOConfig
-from algos.registry import ALGORITHMS, LEARNERS, ON_POLICY, Q_LEARNERS
+from algos.registry import ALGORITHMS, LEARNERS, NON_LEARNERS, ON_POLICY, Q_LEARNERS
 from algos.training import components
 from algos.training.on_policy import advantages
 from envs import UAVSearchEnv
@@ -139,7 +139,8 @@ def test_the_paper_budget_grid_trains_the_on_policy_learners_and_reports_them_ap
     train, report = (
         c for c in dry_run_commands(make_dry_run("results-paper-budget")) if "benchmarks." in c
     )
-    assert "algo=ippo,mappo env=unknown" in train and "budget=paper" in train
+    rows = ",".join([*ON_POLICY, *NON_LEARNERS])  # the table's ends and ceiling too
+    assert f"algo={rows} env=unknown" in train and "budget=paper" in train
     assert "out_dir=results/grids" in train and "'seeds=[0,1,2]'" in train
     assert "-m benchmarks.report results/grids/paper --seeds 0 1 2" in report
-    assert report.endswith("--scenarios unknown --out results/paper-budget --algos ippo,mappo")
+    assert report.endswith(f"--scenarios unknown --out results/paper-budget --algos {rows}")
