@@ -111,7 +111,8 @@ results-%:
 # same budget (SPEC §9: in every table). Those do not learn but still collect every frame:
 # about 9 minutes per seed here, most of this grid's cost.
 PAPER_BUDGET_SEEDS ?= 0,1,2
-PAPER_BUDGET_ALGOS = $(shell $(PY) -m algos on-policy),$(shell $(PY) -m algos non-learners)
+# (computed once, on first use: each `python -m algos` imports torch)
+PAPER_BUDGET_ALGOS = $(eval PAPER_BUDGET_ALGOS := $(shell $(PY) -m algos on-policy),$(shell $(PY) -m algos non-learners))$(PAPER_BUDGET_ALGOS)
 results-paper-budget:
 	$(MAKE) reproduce SCENARIOS=unknown ALGOS=$(PAPER_BUDGET_ALGOS) BUDGET=paper \
 	    SEEDS=$(PAPER_BUDGET_SEEDS) UAVS=3,4,5 OUT=results/grids REPORT=results/paper-budget \
