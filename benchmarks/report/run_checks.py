@@ -40,7 +40,7 @@ COUNTERS = ("episodes", "updates")
 def read_config(run_dir: Path) -> dict[str, Any]:
     """config.yaml as plain data (the safe loader: a run folder is shared data)."""
     try:
-        config = yaml.load((run_dir / "config.yaml").read_text("utf-8"), Loader=_LOADER)
+        config = _safe_yaml((run_dir / "config.yaml").read_text("utf-8"))
     except (OSError, UnicodeDecodeError, yaml.YAMLError) as error:
         problem = str(error).replace("\n", " ")
         raise RecordProblem(f"config.yaml cannot be read ({problem})") from error
@@ -49,7 +49,13 @@ def read_config(run_dir: Path) -> dict[str, Any]:
     return config
 
 
-_LOADER = getattr(yaml, "CSafeLoader", yaml.SafeLoader)
+def _safe_yaml(text: str) -> Any:
+    """`yaml.safe_load`, through libyaml's C SafeLoader where PyYAML was built with it (the
+    same plain data, faster over the 1,223 committed configs a report may read). Never a
+    loader that builds Python objects: a run folder is shared data."""
+    if hasattr(yaml, "CSafeLoader"):
+        return yaml.load(text, Loader=yaml.CSafeLoader)  # the C build of SafeLoader
+    return yaml.safe_load(text)
 
 
 def _same(a: Any, b: Any) -> bool:
